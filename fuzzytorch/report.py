@@ -158,7 +158,7 @@ def load_payload(path: Path) -> dict | None:
 
 @functools.lru_cache(maxsize=32)
 def _load_payload(path: str, mtime_ns: int) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=False)
+    return torch.load(path, map_location="cpu", weights_only=True)
 
 
 def _case_from(game: str, run_dir: Path) -> int | None:

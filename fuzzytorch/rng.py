@@ -49,22 +49,42 @@ def learner_keys(seed: int, learners: int) -> Tensor:
     return torch.tensor(keys, dtype=torch.int64)
 
 
+def _mix(keys: Tensor, counter: Tensor) -> Tensor:
+    return _lowbias32(_lowbias32(counter.to(torch.int64) & _MASK32) ^ keys)
+
+
+def _with_stream(mixed: Tensor, stream: int) -> Tensor:
+    return _lowbias32(mixed ^ _lowbias32_int(stream))
+
+
+def _lowbias32_int(x: int) -> int:
+    """:func:`_lowbias32` of a Python int (a stream id is a constant: no tensor ops needed)."""
+    x ^= x >> 16
+    x = (x * 0x7FEB352D) & _MASK32
+    x ^= x >> 15
+    x = (x * 0x846CA68B) & _MASK32
+    return x ^ (x >> 16)
+
+
 def random_bits(keys: Tensor, stream: int, counter: Tensor) -> Tensor:
     """32 random bits (as int64 in ``[0, 2**32)``) per element, a pure function of (key, stream, counter)."""
-    counter = counter.to(torch.int64) & _MASK32
-    mixed = _lowbias32(_lowbias32(counter) ^ keys)
-    return _lowbias32(mixed ^ _lowbias32(torch.full_like(mixed, stream)))
+    return _with_stream(_mix(keys, counter), stream)
+
+
+def _to_uniform(bits: Tensor, dtype: torch.dtype) -> Tensor:
+    return (bits.to(dtype) + 0.5) * (1.0 / 2**32)
 
 
 def uniform(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
     """Uniform numbers in the open interval (0, 1)."""
-    return (random_bits(keys, stream, counter).to(dtype) + 0.5) * (1.0 / 2**32)
+    return _to_uniform(random_bits(keys, stream, counter), dtype)
 
 
 def normal(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
     """Standard normal numbers by Box–Muller on two uniforms drawn from streams ``stream`` and ``stream + 1000``."""
-    u1 = uniform(keys, stream, counter, dtype)
-    u2 = uniform(keys, stream + 1000, counter, dtype)
+    mixed = _mix(keys, counter)  # shared by both uniforms
+    u1 = _to_uniform(_with_stream(mixed, stream), dtype)
+    u2 = _to_uniform(_with_stream(mixed, stream + 1000), dtype)
     return torch.sqrt(-2.0 * torch.log(u1)) * torch.cos((2.0 * math.pi) * u2)
 
 

@@ -39,3 +39,19 @@ def read_results(out: Path) -> dict:
 def small_overrides() -> list[str]:
     """A fast game (at most 150 steps) so that short runs stay short."""
     return ["game.max_steps=150", "train.progress=false"]
+
+
+# The agent protocol is pure (state in, state out); these drive an agent imperatively, as the eager engine does.
+def agent_learn(agent, transition):
+    """One ``learn`` from the agent's own state, written back; returns the TD error."""
+    state, td_error = agent.learn(agent.state(), transition)
+    agent.load_state(state)
+    return td_error
+
+
+def agent_begin(agent, mask, episode) -> None:
+    agent.load_state(agent.begin_episode(agent.state(), mask, episode))
+
+
+def agent_act(agent, obs, steps):
+    return agent.act(agent.state(), obs, steps)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from conftest import compose, read_results, run_train_py
+from conftest import agent_act, agent_begin, agent_learn, compose, read_results, run_train_py
 
 from fuzzytorch import rng
 from fuzzytorch.agents import DaiAgent, DaiConfig, QLearningAgent, QLearningConfig, make_agent
@@ -17,7 +17,8 @@ from fuzzytorch.agents.qlearning import bin_index, inner_edges
 from fuzzytorch.training import Trainer, run, to_config
 
 F64 = torch.float64
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "steps", "evaluation", "diverged"}
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
+               "evaluation", "diverged"}
 
 
 def obs(*rows: tuple[float, float]) -> torch.Tensor:
@@ -36,7 +37,7 @@ def transition(o, action, reward, next_o, active=None, terminated=None) -> Trans
 
 def start(agent, episode: int | list[int]) -> None:
     episode = torch.as_tensor([episode] * agent.learners if isinstance(episode, int) else episode)
-    agent.begin_episode(torch.ones(agent.learners, dtype=torch.bool), episode)
+    agent_begin(agent, torch.ones(agent.learners, dtype=torch.bool), episode)
 
 
 # ---------------------------------------------------------------------------------------------- tabular Q(λ)
@@ -79,7 +80,7 @@ def test_q_lambda_on_a_hand_computed_three_step_example(variant, traces):
     agent = tiny_agent(variant=variant, traces=traces)
     td = []
     for i, (s, a, r, s2) in enumerate(STEPS):
-        td.append(agent.learn(transition(obs(s), [a], [r], obs(s2))).item())
+        td.append(agent_learn(agent, transition(obs(s), [a], [r], obs(s2))).item())
         if i == 0:
             torch.testing.assert_close(agent.q[0, :, 0], torch.tensor([[0.0, 0.25, 0.0], [0.0] * 3], dtype=F64))
             torch.testing.assert_close(agent.eligibility[0, :, 0],
@@ -97,11 +98,11 @@ def test_q_lambda_on_a_hand_computed_three_step_example(variant, traces):
 def test_watkins_cuts_the_traces_after_a_non_greedy_action_and_only_then():
     agent = tiny_agent()
     agent.q[0, 1, 0] = torch.tensor([0.0, 1.0, 0.0], dtype=F64)  # in s1 the greedy action is 0
-    agent.learn(transition(obs((-0.4, 0.0)), [0.5], [0.1], obs((0.2, 0.0))))
-    agent.learn(transition(obs((0.2, 0.0)), [0.0], [0.1], obs((0.3, 0.0))))  # greedy: the trace decays
+    agent_learn(agent, transition(obs((-0.4, 0.0)), [0.5], [0.1], obs((0.2, 0.0))))
+    agent_learn(agent, transition(obs((0.2, 0.0)), [0.0], [0.1], obs((0.3, 0.0))))  # greedy: the trace decays
     assert agent.eligibility[0, 0, 0, 2].item() == pytest.approx(0.15)
     before = agent.q.clone()
-    td = agent.learn(transition(obs((0.3, 0.0)), [-0.5], [0.1], obs((0.3, 0.0)))).item()  # not greedy: cut
+    td = agent_learn(agent, transition(obs((0.3, 0.0)), [-0.5], [0.1], obs((0.3, 0.0)))).item()  # not greedy: cut
     assert agent.eligibility[0, :, 0].count_nonzero().item() == 1
     assert agent.eligibility[0, 1, 0, 0].item() == 1.0
     changed = (agent.q != before).nonzero().tolist()
@@ -111,7 +112,7 @@ def test_watkins_cuts_the_traces_after_a_non_greedy_action_and_only_then():
 def test_episode_start_sets_alpha_and_epsilon_and_clears_the_traces_of_the_masked_learners():
     agent = QLearningAgent(QLearningConfig(), 3, rng.learner_keys(0, 3), max_steer=0.5, episodes=10)
     agent.eligibility.fill_(1.0)
-    agent.begin_episode(torch.tensor([True, True, False]), torch.tensor([1, 8, 5]))
+    agent_begin(agent, torch.tensor([True, True, False]), torch.tensor([1, 8, 5]))
     torch.testing.assert_close(agent.alpha, torch.tensor([1.0, 8 ** -0.7, 1.0], dtype=F64))  # eq. (40)
     torch.testing.assert_close(agent.epsilon, torch.tensor([0.1, 0.1 / 8, 0.1], dtype=F64))  # eq. (41)
     assert agent.eligibility.flatten(1).sum(1).tolist() == [0.0, 0.0, agent.eligibility[2].numel()]
@@ -143,12 +144,12 @@ def test_epsilon_greedy_draws_are_a_function_of_keys_and_steps():
     always = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5)
     start(always, 1)  # ε = 1: every action is the random one, from stream EXPLORATION + 4
     expected = torch.linspace(-0.5, 0.5, 7, dtype=F64)[rng.randint(keys, rng.RANDOM_ACTION, steps, 7)]
-    torch.testing.assert_close(always.act(o, steps), expected)
+    torch.testing.assert_close(agent_act(always, o, steps), expected)
 
     half = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5)
     start(half, 2)  # ε = 0.5: explore where the uniform of stream EXPLORATION + 3 is below it
     explore = rng.uniform(keys, rng.EPSILON_GREEDY, steps) < 0.5
-    torch.testing.assert_close(half.act(o, steps), torch.where(explore, expected, torch.zeros_like(expected)))
+    torch.testing.assert_close(agent_act(half, o, steps), torch.where(explore, expected, torch.zeros_like(expected)))
 
     # learner k of a batch draws what a single learner with seed 3 + k draws; the evader's streams differ
     batch = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5)
@@ -159,9 +160,9 @@ def test_epsilon_greedy_draws_are_a_function_of_keys_and_steps():
         start(agent, 3)
     a_batch, a_single, a_evader = [], [], []
     for t in range(2000):
-        a_batch.append(batch.act(o, torch.full((4,), t)))
-        a_single.append(single.act(o[2:3], torch.full((1,), t)))
-        a_evader.append(evader.act(o, torch.full((4,), t)))
+        a_batch.append(agent_act(batch, o, torch.full((4,), t)))
+        a_single.append(agent_act(single, o[2:3], torch.full((1,), t)))
+        a_evader.append(agent_act(evader, o, torch.full((4,), t)))
     a_batch, a_single, a_evader = torch.stack(a_batch), torch.stack(a_single), torch.stack(a_evader)
     torch.testing.assert_close(a_batch[:, 2], a_single[:, 0], rtol=0, atol=0)
     assert not torch.equal(a_batch, a_evader)
@@ -173,14 +174,15 @@ def test_greedy_policy_on_evaluation_batches_with_ties_going_straight():
     row = agent.state_index(obs((0.3, 0.0)))[0].item()
     i, j = divmod(row, 5)
     agent.q[0, i, j, 6] = 1.0  # learner 0 has learned to turn fully left at δ = 0.3
-    snapshot = agent.actor_state()
+    snapshot = agent.controller()
+    assert set(snapshot) == {"q"}
     agent.q.zero_()
     o = obs((0.3, 0.0), (-2.0, 0.0), (0.3, 0.0)).expand(2, 3, 4)  # (L, S, 4)
     assert agent.policy()(o).tolist() == [[0.0] * 3] * 2
     assert agent.policy(snapshot)(o).tolist() == [[0.5, 0.0, 0.5], [0.0, 0.0, 0.0]]
-    agent.load_actor_state(snapshot, torch.tensor([False, True]))
+    agent.load_state(snapshot, torch.tensor([False, True]))
     assert agent.q.abs().sum().item() == 0.0  # learner 1's table was all zeros anyway
-    agent.load_actor_state(snapshot, torch.tensor([True, False]))
+    agent.load_state(snapshot, torch.tensor([True, False]))
     assert agent.policy()(o[:, :1]).tolist() == [[0.5], [0.0]]
 
 
@@ -188,7 +190,7 @@ def test_inactive_and_non_finite_learners_are_not_updated():
     agent = QLearningAgent(QLearningConfig(), 3, rng.learner_keys(0, 3), max_steer=0.5, episodes=1)
     start(agent, 1)
     o = obs((0.1, 0.0), (0.1, 0.0), (0.1, 0.0))
-    td = agent.learn(transition(o, [0.0] * 3, [0.3, float("nan"), 0.3], o,
+    td = agent_learn(agent, transition(o, [0.0] * 3, [0.3, float("nan"), 0.3], o,
                                 active=torch.tensor([True, True, False])))
     assert td[0].item() == pytest.approx(0.3) and math.isnan(td[1].item())
     assert agent.q.flatten(1).abs().sum(1).tolist() == pytest.approx([0.3, 0.0, 0.0])
@@ -221,9 +223,10 @@ def test_a_paused_tabular_run_resumes_exactly(tmp_path, small_overrides):
     for r in (straight, resumed):
         r.pop("learning_time_s")
     assert resumed == straight
-    a = torch.load(tmp_path / "straight" / "last.pt", weights_only=False)["trainer"]["agents"]["pursuer"]
-    b = torch.load(tmp_path / "second" / "last.pt", weights_only=False)["trainer"]["agents"]["pursuer"]
-    for name in ("q", "eligibility", "alpha", "epsilon"):
+    a = torch.load(tmp_path / "straight" / "last.pt", weights_only=True)["trainer"]["agents"]["pursuer"]
+    b = torch.load(tmp_path / "second" / "last.pt", weights_only=True)["trainer"]["agents"]["pursuer"]
+    assert set(a) == {"q", "eligibility", "alpha", "epsilon", "keys"}
+    for name in ("q", "eligibility", "alpha", "epsilon", "keys"):
         torch.testing.assert_close(a[name], b[name], rtol=0, atol=0)
 
 
@@ -249,9 +252,9 @@ def test_dai_critic_is_a_batched_7_21_1_network_and_learner_k_is_the_single_netw
 
     o = torch.randn(3, 5, 4, dtype=F64, generator=torch.Generator().manual_seed(0))
     u = torch.randn(3, 5, dtype=F64, generator=torch.Generator().manual_seed(1)) * 0.3
-    q = batch._q(o, u)
+    q = batch.q(batch.state(), o, u)
     assert q.shape == (3, 5)
-    torch.testing.assert_close(q[1:2], single._q(o[1:2], u[1:2]), rtol=0, atol=0)
+    torch.testing.assert_close(q[1:2], single.q(single.state(), o[1:2], u[1:2]), rtol=0, atol=0)
     x = batch.features(o, u)
     d, dd, uu = o[..., 0] / math.pi, o[..., 1] / 2.0, u / 0.5
     torch.testing.assert_close(x, torch.stack([d, dd, uu, o[..., 0].sin(), o[..., 0].cos(), d * uu, dd * uu], -1))
@@ -267,30 +270,32 @@ def test_dai_td_lambda_moves_each_learners_weights_by_its_own_td_error():
     o, o2 = obs((0.4, 1.0), (-1.0, 0.0), (0.2, -2.0)), obs((0.3, 0.5), (-0.8, 0.2), (0.1, -1.0))
     a = torch.tensor([0.1, -0.3, 0.2], dtype=F64)
     before = [p.detach().clone() for p in agent.critic.parameters()]
-    q = agent._q(o, a)
+    q = agent.critic(agent.features(o, a))  # autograd through the module itself (the agent uses torch.func)
     grads = torch.autograd.grad(q.sum(), list(agent.critic.parameters()))
     with torch.no_grad():
-        target = torch.tensor([0.5, -0.2, 0.1], dtype=F64) + 0.95 * agent._q(o2, agent._u(o2))
+        state = agent.state()
+        target = torch.tensor([0.5, -0.2, 0.1], dtype=F64) + 0.95 * agent.q(state, o2, agent.u(state, o2))
     active = torch.tensor([True, True, False])
-    td = agent.learn(transition(o, a, [0.5, -0.2, 0.1], o2, active=active))
+    td = agent_learn(agent, transition(o, a, [0.5, -0.2, 0.1], o2, active=active))
     torch.testing.assert_close(td, (target - q).detach())
     assert len(set(td.tolist())) == 3
-    for p, p0, g in zip(agent.critic.parameters(), before, grads, strict=True):
+    traces = dict(agent.critic_trace.named_buffers())
+    for (name, p), p0, g in zip(agent.critic.named_parameters(), before, grads, strict=True):
         scale = (eta * td * active).view(-1, *[1] * (p.dim() - 1))
         torch.testing.assert_close(p.detach(), p0 + scale * g)  # eqs. (6), (30): e_1 = ∂Q/∂φ
-        torch.testing.assert_close(agent.critic_opt.eligibility(p)[:2], g[:2])
-        assert agent.critic_opt.eligibility(p)[2].abs().sum() == 0
+        torch.testing.assert_close(traces[name][:2], g[:2])
+        assert traces[name][2].abs().sum() == 0
     assert agent.actor.consequents[:2].abs().sum() > 0 and agent.actor.consequents[2].abs().sum() == 0
 
 
 def test_dai_exploration_is_0_1_over_the_episode():
     agent = dai_agent(3)
-    agent.begin_episode(torch.tensor([True, True, False]), torch.tensor([1, 4, 10]))
+    agent_begin(agent, torch.tensor([True, True, False]), torch.tensor([1, 4, 10]))
     torch.testing.assert_close(agent.noise_std, torch.tensor([0.1, 0.025, 0.1], dtype=F64))
-    agent.begin_episode(torch.tensor([False, False, True]), torch.tensor([1, 4, 10]))
+    agent_begin(agent, torch.tensor([False, False, True]), torch.tensor([1, 4, 10]))
     torch.testing.assert_close(agent.noise_std, torch.tensor([0.1, 0.025, 0.01], dtype=F64))
     steps = torch.tensor([3, 3, 3])
-    noise = agent.act(obs((0, 0), (0, 0), (0, 0)), steps)  # the actor says 0: the action is the noise
+    noise = agent_act(agent, obs((0, 0), (0, 0), (0, 0)), steps)  # the actor says 0: the action is the noise
     expected = agent.noise_std * rng.normal(rng.learner_keys(0, 3), rng.EXPLORATION, steps)
     torch.testing.assert_close(noise, expected)
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from fuzzytorch.nn import TSK, GaussianMF, GridRuleBase
-from fuzzytorch.nn.functional import tsk0_output_and_gradients
+from fuzzytorch.nn import functional as F
 
 
 def closed_form(x, centers, sigmas, consequents):
@@ -69,14 +69,70 @@ def test_functional_closed_form_matches_autograd_batched():
                      dtype=torch.float64)
     y = tsk(x).squeeze(-1)
     y.sum().backward()
-    fast = tsk0_output_and_gradients(
-        x, tsk.antecedent.centers.detach(), tsk.antecedent.sigmas.detach(), tsk.consequents.detach()[..., 0],
-        tsk.rules.rule_index, tsk.rules.incidence(torch.float64),
-    )
-    torch.testing.assert_close(fast.output, y.detach(), rtol=0, atol=1e-12)
-    torch.testing.assert_close(fast.consequents, tsk.consequents.grad[..., 0], rtol=0, atol=1e-12)
-    torch.testing.assert_close(fast.centers, tsk.antecedent.centers.grad, rtol=1e-12, atol=1e-12)
-    torch.testing.assert_close(fast.sigmas, tsk.antecedent.sigmas.grad, rtol=1e-12, atol=1e-12)
+    out, grads = tsk.output_and_gradients(x)
+    torch.testing.assert_close(out, y.detach(), rtol=0, atol=1e-12)
+    torch.testing.assert_close(grads["consequents"], tsk.consequents.grad, rtol=0, atol=1e-12)
+    torch.testing.assert_close(grads["antecedent.centers"], tsk.antecedent.centers.grad, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(grads["antecedent.sigmas"], tsk.antecedent.sigmas.grad, rtol=1e-12, atol=1e-12)
+    # with other parameter values passed by name (the functional form agents use)
+    moved = {"consequents": tsk.consequents.detach() + 1.0}
+    torch.testing.assert_close(tsk.output_and_gradients(x, moved)[0], out + 1.0, rtol=0, atol=1e-12)
+
+
+def _reference_tsk(x, centers, sigmas, consequents, order):
+    """The same system by plain autograd on an index-gathered rule table (no closed form anywhere)."""
+    n, m = centers.shape[-2:]
+    rules = GridRuleBase(n, m)
+    log_mu = -(((x.unsqueeze(-1) - centers) / (sigmas.abs() + torch.finfo(sigmas.dtype).eps)) ** 2)
+    firing = torch.softmax(log_mu[..., rules.input_index, rules.rule_index].sum(-1), dim=-1)
+    if order == 0:
+        rule_out = consequents
+    else:
+        x1 = torch.cat([x, torch.ones_like(x[..., :1])], -1)
+        rule_out = (consequents * x1[..., None, None, :]).sum(-1)
+    return (firing.unsqueeze(-1) * rule_out).sum(-2)
+
+
+@pytest.mark.parametrize(("n_inputs", "n_mfs", "outputs", "order"), [(2, 3, 1, 0), (3, 3, 2, 0), (2, 5, 1, 1),
+                                                                       (3, 2, 3, 1), (1, 4, 1, 0)])
+def test_closed_form_backward_equals_autograd_for_every_argument(n_inputs, n_mfs, outputs, order):
+    """F.tsk's backward (the closed form) against autograd through the textbook construction: inputs,
+    centres, widths (one negative: |σ| is used and sign(σ) enters eq. (28)), consequents, batch broadcasting."""
+    gen = torch.Generator().manual_seed(n_inputs * 10 + n_mfs + order)
+    f64 = {"dtype": torch.float64, "generator": gen}
+    x = torch.randn(4, 5, n_inputs, **f64) * 2
+    centers = torch.randn(4, 1, n_inputs, n_mfs, **f64)
+    sigmas = torch.rand(4, 1, n_inputs, n_mfs, **f64) + 0.3
+    sigmas[0, 0, 0, 0] *= -1
+    trailing = (n_mfs**n_inputs, outputs) + ((n_inputs + 1,) if order else ())
+    consequents = torch.randn(4, 1, *trailing, **f64)
+    args = [t.clone().requires_grad_() for t in (x, centers, sigmas, consequents)]
+    ref_args = [t.clone().requires_grad_() for t in (x, centers, sigmas, consequents)]
+    weights = torch.randn(4, 5, outputs, **f64)
+    y = F.tsk(*args, order=order)
+    ref = _reference_tsk(*ref_args, order=order)
+    torch.testing.assert_close(y, ref, rtol=0, atol=1e-12)
+    (y * weights).sum().backward()
+    (ref * weights).sum().backward()
+    for a, b in zip(args, ref_args, strict=True):
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-10, atol=1e-12)
+    if outputs == 1:
+        single = F.tsk_output_and_gradients(x, centers, sigmas, consequents, order)
+        torch.testing.assert_close(single.output, ref.detach().squeeze(-1), rtol=0, atol=1e-12)
+        sample = torch.autograd.grad(ref_args and _reference_tsk(x[1, 2], centers[1, 0], sigmas[1, 0].detach(),
+                                                                  ref_args[3][1, 0], order).sum(), ref_args[3])[0]
+        torch.testing.assert_close(single.consequents[1, 2], sample[1, 0], rtol=1e-10, atol=1e-12)
+
+
+def test_functional_tsk_has_the_layers_numbers_under_torch_func():
+    gen = torch.Generator().manual_seed(11)
+    tsk = random_tsk(gen, learners=3)
+    x = torch.randn(3, 2, generator=gen, dtype=torch.float64)
+    params = {k: v.detach() for k, v in tsk.named_parameters()}
+    grads = torch.func.grad(lambda p: torch.func.functional_call(tsk, p, (x,)).sum())(params)
+    _, closed = tsk.output_and_gradients(x)
+    for name, g in grads.items():
+        torch.testing.assert_close(g, closed[name], rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])

@@ -55,11 +55,10 @@ def test_the_yardstick_makes_the_library_updates(case):
     assert np.abs(yardstick.actor.consequents).max() > 1e-3  # the actor did learn
     for name, (library, numpy_value) in pairs.items():
         np.testing.assert_allclose(numpy_value, library.detach().numpy(), rtol=0, atol=1e-9, err_msg=name)
-    critic = agent.critic
-    for p, trace in zip((critic.antecedent.centers, critic.antecedent.sigmas, critic.consequents),
-                        yardstick.critic.traces, strict=True):
-        library = agent.critic_opt.state[p]["eligibility"][0].reshape(trace.shape).numpy()
-        np.testing.assert_allclose(trace, library, rtol=0, atol=1e-9)
+    traces = agent.critic_trace
+    for library, trace in zip((traces.antecedent.centers, traces.antecedent.sigmas, traces.consequents),
+                              yardstick.critic.traces, strict=True):
+        np.testing.assert_allclose(trace, library[0].reshape(trace.shape).numpy(), rtol=0, atol=1e-9)
     done = int(trainer.episode[0]) - 1
     assert done == 3
     np.testing.assert_array_equal(records.lengths[:done], trainer.lengths[0, :done])
@@ -73,5 +72,5 @@ def test_the_yardstick_selection_games_score_as_the_library():
     yardstick = NumpyQLFIS(case=1, episodes=1000, eval_every=0, max_steps=MAX_STEPS)
     yardstick.train(max_steps=TICKS)
     agent = trainer.agents["pursuer"]
-    expected = trainer._selection_scores("pursuer", agent.actor_state())
+    expected = trainer._selection_scores("pursuer", agent.controller())
     assert yardstick.selection_score() == pytest.approx(float(expected[0]), abs=1e-9)

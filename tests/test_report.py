@@ -118,7 +118,7 @@ def test_capture_time_cells_come_from_results_json(sweep, written):
     cells = row(table_vii, "case 3", "QLFIS (proposed)")
     assert cells[2:5] == ["1", "2", "3"]
     assert cells[5:7] == [f"{case3['learning_time_s']:.1f}", f"{case3['learning_time_s'] / 2:.2f}"]
-    evaluations = torch.load(sweep / "2" / "last.pt", weights_only=False)["trainer"]["time"]["eval"]
+    evaluations = torch.load(sweep / "2" / "last.pt", weights_only=True)["trainer"]["time"]["eval"]
     assert cells[7] == f"{evaluations:.1f}"
     assert cells[9:] == ["110.3", "Table VII"]
     assert row(table_vii, "case 2", "QLFIS (proposed)")[5] == "not in this sweep"

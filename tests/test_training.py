@@ -13,7 +13,8 @@ from fuzzytorch.training import Trainer, run, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, training_starts
 
 TABLE_II = {(-6.0, 7.0): 9.6, (-7.0, -7.0): 10.4, (2.0, 4.0): 4.5, (3.0, -8.0): 8.5}
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "steps", "evaluation", "diverged"}
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
+               "evaluation", "diverged"}
 ROW_KEYS = {"evader_start", "pursuer", "evader", "controller", "capture_time_s"}
 
 
@@ -94,15 +95,12 @@ def test_resume_equals_the_uninterrupted_run(tmp_path, small_overrides):
     for r in (straight, resumed):
         r.pop("learning_time_s")
     assert resumed == straight
-    a = torch.load(tmp_path / "straight" / "last.pt", weights_only=False)["trainer"]
-    b = torch.load(tmp_path / "second" / "last.pt", weights_only=False)["trainer"]
-    for key in ("actor", "critic"):
-        for name, value in a["agents"]["pursuer"][key].items():
-            torch.testing.assert_close(value, b["agents"]["pursuer"][key][name], rtol=0, atol=0)
-    traces_a = a["agents"]["pursuer"]["critic_opt"]["state"]
-    traces_b = b["agents"]["pursuer"]["critic_opt"]["state"]
-    for k in traces_a:
-        torch.testing.assert_close(traces_a[k]["eligibility"], traces_b[k]["eligibility"], rtol=0, atol=0)
+    a = torch.load(tmp_path / "straight" / "last.pt", weights_only=True)["trainer"]["agents"]["pursuer"]
+    b = torch.load(tmp_path / "second" / "last.pt", weights_only=True)["trainer"]["agents"]["pursuer"]
+    assert {"actor.consequents", "critic.antecedent.centers", "critic_trace.consequents", "critic_lr"} <= set(a)
+    assert set(a) == set(b)
+    for name, value in a.items():  # parameters, eligibility traces, learning rates, σ_n, keys
+        torch.testing.assert_close(value, b[name], rtol=0, atol=0, msg=name)
 
 
 def test_resume_refuses_a_different_run(tmp_path, small_overrides):
@@ -176,11 +174,11 @@ def test_absurd_learning_rate_diverges_with_finite_checkpoints(tmp_path, small_o
     with pytest.raises(AllLearnersDiverged, match="all 2 learners diverged"):
         run(cfg, tmp_path)
     for name in ("last.pt", "best.pt"):
-        state = torch.load(tmp_path / name, weights_only=False)["trainer"]
+        state = torch.load(tmp_path / name, weights_only=True)["trainer"]
         assert state["counters"]["frozen"].all()
-        for part in ("actor", "critic"):
-            for value in state["agents"]["pursuer"][part].values():
-                assert torch.isfinite(value.double()).all()
+        for name, value in state["agents"]["pursuer"].items():
+            if name.startswith(("actor.", "critic.")):
+                assert torch.isfinite(value.double()).all(), name
         assert {d["learner"] for d in state["divergences"]} == {0, 1}
 
 
@@ -195,17 +193,20 @@ def test_training_starts_are_64_and_exclude_the_evaluation_starts():
 def test_learning_rate_schedules_follow_eqs_38_39(small_overrides):
     trainer = Trainer(to_config(compose(["train.episodes=10", "learners=2", *small_overrides])))
     agent = trainer.agents["pursuer"]
-    mask = torch.tensor([True, True])
-    agent.begin_episode(mask, torch.tensor([1, 10]))
-    torch.testing.assert_close(agent.critic_opt.param_groups[0]["lr"],
-                               torch.tensor([0.1 - 0.09 * 0.1, 0.01], dtype=torch.float64))
-    torch.testing.assert_close(agent.actor_opt.param_groups[0]["lr"],
-                               torch.tensor([0.01 - 0.009 * 0.1, 0.001], dtype=torch.float64))
+    state = agent.begin_episode(agent.state(), torch.tensor([True, False]), torch.tensor([1, 10]))
+    torch.testing.assert_close(state["critic_lr"], torch.tensor([0.1 - 0.09 * 0.1, 0.1 - 0.09 * 0.1],
+                                                                dtype=torch.float64))  # learner 1: not masked
+    state = agent.begin_episode(state, torch.tensor([True, True]), torch.tensor([1, 10]))
+    torch.testing.assert_close(state["critic_lr"], torch.tensor([0.1 - 0.09 * 0.1, 0.01], dtype=torch.float64))
+    torch.testing.assert_close(state["actor_lr"], torch.tensor([0.01 - 0.009 * 0.1, 0.001], dtype=torch.float64))
+    before = agent.critic_lr.clone()
+    agent.begin_episode(agent.state(), torch.tensor([True, True]), torch.tensor([5, 5]))
+    assert torch.equal(agent.critic_lr, before)  # pure: the agent's own state is untouched
 
 
 @pytest.mark.learning
 def test_qlfis_learns_case_1_within_10_percent_of_classical(tmp_path):
-    """Case 1, 8 learners, 300 episodes, the fused engine (~25 s here; the issue asks for a reduced budget).
+    """Case 1, 8 learners, 300 episodes, compiled (~25 s here; the issue asks for a reduced budget).
 
     Why 300: from K = 0 the learners capture in nearly every episode after ~25 episodes, and by episode ~200 the
     best controller kept by the periodic evaluation (every 10 episodes, on training starts) is within a few
@@ -215,7 +216,7 @@ def test_qlfis_learns_case_1_within_10_percent_of_classical(tmp_path):
     robust to the seeds that do worse.
     """
     results = run(compose(["learners=8", "train.episodes=300", "eval.every=10", "train.progress=false",
-                           "train.engine=fused"]), tmp_path)
+                           "train.compile=true"]), tmp_path)
     for row in results["evaluation"]:
         if row["pursuer"] == "learned" and row["controller"] == "best":
             start = tuple(row["evader_start"])

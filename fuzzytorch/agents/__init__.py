@@ -1,38 +1,54 @@
-"""Agents: one small protocol (act, learn, begin_episode, policy) for every method and role.
+"""Agents: one protocol (:class:`Agent`: pure ``act``/``learn``/``begin_episode``/``greedy`` over its state) for
+every method and role, and the registry of methods.
 
-:func:`make_agent` builds the learner named by a method config's ``name``.
+The registry is the one table behind both the configuration (each method's schema, for Hydra's ``method=…``
+group) and the learners the trainer builds: :func:`register_method` adds a method to both.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
-from fuzzytorch.agents.base import Agent, Transition
-from fuzzytorch.agents.classical import ClassicalAgent
+from fuzzytorch.agents.base import Agent, State, Transition, output_and_gradients, prefixed, sub
+from fuzzytorch.agents.classical import ClassicalAgent, ClassicalConfig
 from fuzzytorch.agents.dai import DaiAgent, DaiConfig
 from fuzzytorch.agents.qlearning import QLearningAgent, QLearningConfig
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 
-_BUILDERS: dict[str, Callable[..., Agent]] = {
-    "qlfis": lambda cfg, **kw: QLFISAgent(cfg, **kw),
-}
+
+@dataclass(frozen=True)
+class Method:
+    """A method: its configuration schema (a dataclass whose ``name`` field is the method's name, validated in
+    ``__post_init__``) and the agent it builds for a learning role (``None``: nothing learns)."""
+
+    schema: type
+    builder: Callable[..., Agent] | None
 
 
-def register_agent(name: str, builder: Callable[..., Agent]) -> None:
-    """Make ``method.name == name`` build ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
-    stream=)``."""
-    _BUILDERS[name] = builder
+METHODS: dict[str, Method] = {}
+
+
+def register_method(name: str, schema: type, builder: Callable[..., Agent] | None) -> None:
+    """Make ``method=name`` a method: ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
+    stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``)."""
+    METHODS[name] = Method(schema, builder)
 
 
 def make_agent(cfg, **kwargs) -> Agent:
-    """The learning agent for a method config (see :func:`register_agent`)."""
-    if cfg.name not in _BUILDERS:
-        raise ValueError(f"method.name must be one of {sorted(_BUILDERS)}, got {cfg.name!r}")
-    return _BUILDERS[cfg.name](cfg, **kwargs)
+    """The learning agent for a method config (see :func:`register_method`)."""
+    method = METHODS.get(cfg.name)
+    if method is None or method.builder is None:
+        learning = sorted(k for k, m in METHODS.items() if m.builder is not None)
+        raise ValueError(f"method.name must be one of {learning}, got {cfg.name!r}")
+    return method.builder(cfg, **kwargs)
 
 
-register_agent("qlearning", lambda cfg, **kw: QLearningAgent(cfg, **kw))
-register_agent("dai", lambda cfg, **kw: DaiAgent(cfg, **kw))
+register_method("classical", ClassicalConfig, None)
+register_method("qlfis", QLFISConfig, QLFISAgent)
+register_method("qlearning", QLearningConfig, QLearningAgent)
+register_method("dai", DaiConfig, DaiAgent)
 
-__all__ = ["Agent", "ClassicalAgent", "DaiAgent", "DaiConfig", "QLFISAgent", "QLFISConfig", "QLearningAgent",
-           "QLearningConfig", "Transition", "make_agent", "register_agent"]
+__all__ = ["METHODS", "Agent", "ClassicalAgent", "ClassicalConfig", "DaiAgent", "DaiConfig", "Method",
+           "QLFISAgent", "QLFISConfig", "QLearningAgent", "QLearningConfig", "State", "Transition", "make_agent",
+           "output_and_gradients", "prefixed", "register_method", "sub"]

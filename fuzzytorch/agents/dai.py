@@ -16,6 +16,7 @@ from torch import Tensor, nn
 
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
+from fuzzytorch.agents.base import State, output_and_gradients, sub
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 
 # The critic's initial weights come from this stream, offset from the role's exploration stream (so the two
@@ -111,7 +112,7 @@ class QNetwork(nn.Module):
         super().__init__()
         self.in_features, self.hidden, self.learners = in_features, hidden, learners
         self.stream, self.init_std, self.activation = stream, init_std, activation
-        self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners))
+        self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners), persistent=False)
         kw = {"dtype": dtype, "device": device}
         self.hidden_weight = nn.Parameter(torch.empty(learners, hidden, in_features, **kw))
         self.hidden_bias = nn.Parameter(torch.empty(learners, hidden, **kw))
@@ -140,6 +141,11 @@ class QNetwork(nn.Module):
         q = torch.einsum("lnh,lh->ln", h, self.output_weight) + self.output_bias
         return q.reshape(x.shape[:-1])
 
+    def output_and_gradients(self, x: Tensor, params: dict[str, Tensor] | None = None
+                             ) -> tuple[Tensor, dict[str, Tensor]]:
+        """``Q`` ``(L,)`` for inputs ``(L, in_features)`` and each learner's ``∂Q/∂φ`` (by ``torch.func``)."""
+        return output_and_gradients(self, dict(self.named_parameters()) if params is None else params, x)
+
     def extra_repr(self) -> str:
         return (f"learners={self.learners}, layers={self.in_features}-{self.hidden}-1, "
                 f"activation={self.activation!r}")
@@ -155,7 +161,6 @@ class DaiAgent(QLFISAgent):
     def __init__(self, cfg: DaiConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
                  stream: int = rng.EXPLORATION) -> None:
-        self.max_steer = max_steer
         self._critic_keys, self._critic_stream = keys, stream + _INIT_STREAM
         super().__init__(cfg, learners, keys, max_steer, episodes, dtype, device, stream)
 
@@ -164,10 +169,8 @@ class DaiAgent(QLFISAgent):
         return QNetwork(len(FEATURES), cfg.hidden_units, learners, self._critic_keys, self._critic_stream,
                         cfg.init_std, cfg.activation, dtype, device)
 
-    def _trainable(self, module: nn.Module) -> list[Tensor]:
-        if isinstance(module, QNetwork):
-            return list(module.parameters())
-        return super()._trainable(module)
+    def _critic_trained(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.critic.named_parameters())
 
     def features(self, obs: Tensor, action: Tensor) -> Tensor:
         """The network's seven inputs (:data:`FEATURES`) for observations ``(*, 4)`` and actions ``(*)``."""
@@ -177,5 +180,8 @@ class DaiAgent(QLFISAgent):
         u = action / self.max_steer
         return torch.stack((d, dd, u, torch.sin(delta), torch.cos(delta), d * u, dd * u), dim=-1)
 
-    def _q(self, obs: Tensor, action: Tensor) -> Tensor:
-        return self.critic(self.features(obs, action))
+    def critic_input(self, obs: Tensor, action: Tensor) -> Tensor:
+        return self.features(obs, action)
+
+    def q(self, state: State, obs: Tensor, action: Tensor) -> Tensor:
+        return torch.func.functional_call(self.critic, sub(state, "critic"), (self.features(obs, action),))

@@ -15,7 +15,6 @@ with ``i`` the episode.  Peng's Q(λ) (Peng & Williams 1996, the paper's ref. [4
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -23,7 +22,7 @@ from torch import Tensor
 
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
-from fuzzytorch.agents.base import Agent, Policy, Transition, masked_copy_
+from fuzzytorch.agents.base import Agent, State, Transition
 
 # Streams, as offsets from the role's exploration stream so the pursuer and the evader of case 3 draw apart
 # (for the pursuer they are rng.EPSILON_GREEDY and rng.RANDOM_ACTION).
@@ -110,26 +109,6 @@ def bin_index(x: Tensor, edges: Tensor) -> Tensor:
     return torch.bucketize(x.contiguous(), edges.to(x.dtype), right=True)
 
 
-class _BlockedDraws:
-    """``draw(steps)`` served from a cache of ``block`` consecutive counters per learner (as
-    :class:`fuzzytorch.rng.BlockedNormal`): the values are exactly those of the uncached draw."""
-
-    def __init__(self, draw: Callable[[Tensor], Tensor], device: torch.device | str, block: int = 1024) -> None:
-        self.draw = draw
-        self.block = block
-        self._base: Tensor | None = None
-        self._values: Tensor | None = None
-        self._offsets = torch.arange(block, device=device)
-
-    def __call__(self, steps: Tensor) -> Tensor:
-        offset = steps - self._base if self._base is not None else None
-        if offset is None or bool(((offset < 0) | (offset >= self.block)).any()):
-            self._base = steps.clone()
-            self._values = self.draw(steps.view(-1, 1) + self._offsets)
-            offset = torch.zeros_like(steps)
-        return self._values.gather(1, offset.view(-1, 1)).view(-1)
-
-
 class QLearningAgent(Agent):
     """Tabular Q(λ) for ``learners`` independent learners of one role.
 
@@ -143,17 +122,20 @@ class QLearningAgent(Agent):
 
     Shape:
         - ``q``, ``eligibility``: ``(L, delta_bins, delta_dot_bins, actions)``.
-        - ``act``: obs ``(L, 4)``, steps ``(L,)`` -> steering ``(L,)``; ``policy()``: ``(L, *, 4) -> (L, *)``.
+        - ``act``: obs ``(L, 4)``, steps ``(L,)`` -> steering ``(L,)``; ``greedy``: ``(L, *, 4) -> (L, *)``.
+
+    State: ``q``, ``eligibility``, ``alpha`` (eq. (40)), ``epsilon`` (eq. (41)) and ``keys``.
 
     Examples::
 
         >>> agent = QLearningAgent(QLearningConfig(), 2, rng.learner_keys(0, 2), max_steer=0.5, episodes=10)
-        >>> agent.begin_episode(torch.ones(2, dtype=torch.bool), torch.ones(2, dtype=torch.int64))
-        >>> agent.act(torch.zeros(2, 4, dtype=torch.float64), torch.zeros(2, dtype=torch.int64))
+        >>> state = agent.begin_episode(agent.state(), torch.ones(2, dtype=torch.bool), torch.ones(2).long())
+        >>> agent.act(state, torch.zeros(2, 4, dtype=torch.float64), torch.zeros(2, dtype=torch.int64))
         tensor([0., 0.], dtype=torch.float64)
     """
 
     learns = True
+    controller_prefixes = ("q",)  # a tabular learner's controller is its greedy policy: the table
 
     def __init__(self, cfg: QLearningConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
@@ -161,23 +143,24 @@ class QLearningAgent(Agent):
         super().__init__(learners)
         self.cfg = cfg
         self.episodes = episodes
+        self.stream = stream
         shape = (learners, cfg.delta_bins, cfg.delta_dot_bins, cfg.actions)
-        self.q = torch.full(shape, cfg.initial_q, dtype=dtype, device=device)
-        self.eligibility = torch.zeros(shape, dtype=dtype, device=device)
-        self.delta_edges = inner_edges(cfg.delta_bins, cfg.delta_limit, dtype, device)
-        self.delta_dot_edges = inner_edges(cfg.delta_dot_bins, cfg.delta_dot_limit, dtype, device)
+        self.register_buffer("q", torch.full(shape, cfg.initial_q, dtype=dtype, device=device))
+        self.register_buffer("eligibility", torch.zeros(shape, dtype=dtype, device=device))
+        self.register_buffer("alpha", torch.ones(learners, dtype=dtype, device=device))  # eq. (40)
+        self.register_buffer("epsilon", torch.full((learners,), cfg.epsilon, dtype=dtype, device=device))  # (41)
+        self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners).clone())
+        # Constants (not state): the bins and the actions.
+        constant = {"persistent": False}
+        self.register_buffer("delta_edges", inner_edges(cfg.delta_bins, cfg.delta_limit, dtype, device), **constant)
+        self.register_buffer("delta_dot_edges", inner_edges(cfg.delta_dot_bins, cfg.delta_dot_limit, dtype, device),
+                             **constant)
         n = cfg.actions - 1  # (2k − n) / n: exactly symmetric, with an exact 0 when the count is odd
         k = torch.arange(cfg.actions, dtype=dtype, device=device)
-        self.steering = max_steer * (2 * k - n) / n
-        self._midpoints = (self.steering[1:] + self.steering[:-1]) / 2
+        self.register_buffer("steering", max_steer * (2 * k - n) / n, **constant)
+        self.register_buffer("_midpoints", (self.steering[1:] + self.steering[:-1]) / 2, **constant)
         # Greedy ties go to the smallest |u|: the table is searched in this order (a stable sort of |u|).
-        self._tie_order = torch.sort(self.steering.abs(), stable=True).indices
-        self.alpha = torch.ones(learners, dtype=dtype, device=device)
-        self.epsilon = torch.full((learners,), cfg.epsilon, dtype=dtype, device=device)
-        keys = keys.to(device).view(-1, 1)
-        self._uniform = _BlockedDraws(lambda c: rng.uniform(keys, stream + _EPSILON_STREAM, c, dtype), device)
-        self._random_action = _BlockedDraws(
-            lambda c: rng.randint(keys, stream + _ACTION_STREAM, c, cfg.actions), device)
+        self.register_buffer("_tie_order", torch.sort(self.steering.abs(), stable=True).indices, **constant)
 
     def __repr__(self) -> str:
         c = self.cfg
@@ -207,29 +190,30 @@ class QLearningAgent(Agent):
         return self._tie_order[rows[..., self._tie_order].argmax(-1)]
 
     # ------------------------------------------------------------------ the protocol
-    def begin_episode(self, mask: Tensor, episode: Tensor) -> None:
-        i = episode.to(self.alpha.dtype)
-        self.alpha.copy_(torch.where(mask, i.pow(-self.cfg.alpha_power), self.alpha))  # eq. (40)
-        self.epsilon.copy_(torch.where(mask, self.cfg.epsilon / i, self.epsilon))  # eq. (41)
-        self.eligibility.masked_fill_(mask.view(-1, 1, 1, 1), 0.0)  # e_0 = 0 (eq. (6))
+    def begin_episode(self, state: State, mask: Tensor, episode: Tensor) -> State:
+        i = episode.to(state["alpha"].dtype)
+        return {**state,
+                "alpha": torch.where(mask, i.pow(-self.cfg.alpha_power), state["alpha"]),  # eq. (40)
+                "epsilon": torch.where(mask, self.cfg.epsilon / i, state["epsilon"]),  # eq. (41)
+                "eligibility": torch.where(mask.view(-1, 1, 1, 1), 0.0, state["eligibility"])}  # e_0 = 0, eq. (6)
 
-    @torch.no_grad()
-    def act(self, obs: Tensor, steps: Tensor) -> Tensor:
-        greedy = self._greedy(self._rows(self.q, obs))
-        explore = self._uniform(steps) < self.epsilon  # ε-greedy
-        return self.steering[torch.where(explore, self._random_action(steps), greedy)]
+    def act(self, state: State, obs: Tensor, steps: Tensor) -> Tensor:
+        keys = state["keys"]
+        greedy = self._greedy(self._rows(state["q"], obs))
+        explore = rng.uniform(keys, self.stream + _EPSILON_STREAM, steps, obs.dtype) < state["epsilon"]  # ε-greedy
+        random = rng.randint(keys, self.stream + _ACTION_STREAM, steps, self.cfg.actions)
+        return self.steering[torch.where(explore, random, greedy)]
 
-    @torch.no_grad()
-    def learn(self, t: Transition) -> Tensor:
+    def learn(self, state: State, t: Transition) -> tuple[State, Tensor]:
         cfg, L = self.cfg, self.learners
-        q = self.q.view(L, -1, cfg.actions)
-        e = self.eligibility.view(L, -1, cfg.actions)
+        q = state["q"].reshape(L, -1, cfg.actions)
+        e = state["eligibility"].reshape(L, -1, cfg.actions)
         s = self.state_index(t.obs)
         a = self.action_index(t.action)
         q_s = q.gather(1, s.view(L, 1, 1).expand(-1, 1, cfg.actions)).squeeze(1)  # Q(s_t, ·)
         q_sa = q_s.gather(1, a.view(L, 1)).squeeze(1)
         v_s = q_s.max(1).values
-        v_next = self._rows(self.q, t.next_obs).max(-1).values
+        v_next = self._rows(state["q"], t.next_obs).max(-1).values
         final = t.terminated if cfg.bootstrap_on_truncation else t.terminated | t.truncated
         target = t.reward + cfg.gamma * torch.where(final, torch.zeros_like(v_next), v_next)
         td_error = target - q_sa  # eq. (5)
@@ -239,15 +223,14 @@ class QLearningAgent(Agent):
         if cfg.variant == "watkins":
             decay = torch.where(q_sa >= v_s, decay, torch.zeros_like(decay))
         decayed = e * decay.view(L, 1, 1)
-        pair = torch.zeros_like(e).view(L, -1)
-        pair.scatter_(1, (s * cfg.actions + a).view(L, 1), 1.0)
-        pair = pair.view_as(e)
+        cells = torch.arange(e.shape[1] * cfg.actions, device=e.device)
+        pair = (cells == (s * cfg.actions + a).view(L, 1)).to(e.dtype).view_as(e)  # 1 at (s_t, a_t)
         if cfg.traces == "replacing":
-            state = pair.sum(-1, keepdim=True)  # 1 on the row of s_t
-            new_e = decayed * (1 - state) + pair
+            visited = pair.sum(-1, keepdim=True)  # 1 on the row of s_t
+            new_e = decayed * (1 - visited) + pair
         else:
             new_e = decayed + pair
-        alpha = self.alpha.view(L, 1, 1)
+        alpha = state["alpha"].view(L, 1, 1)
         if cfg.variant == "peng":
             td_greedy = target - v_s  # r + γ V(s') − V(s)
             new_q = q + alpha * (td_greedy.view(L, 1, 1) * decayed + td_error.view(L, 1, 1) * pair)
@@ -255,39 +238,10 @@ class QLearningAgent(Agent):
             new_q = q + alpha * td_error.view(L, 1, 1) * new_e  # eq. (7)
 
         update = (t.active & torch.isfinite(td_error)).view(L, 1, 1)  # a non-finite TD error is never applied
-        q.copy_(torch.where(update, new_q, q))
-        e.copy_(torch.where(update, new_e, e))
-        return td_error
+        shape = state["q"].shape
+        return {**state, "q": torch.where(update, new_q, q).view(shape),
+                "eligibility": torch.where(update, new_e, e).view(shape)}, td_error
 
-    def policy(self, actor_state: dict[str, Tensor] | None = None) -> Policy:
-        def greedy(obs: Tensor) -> Tensor:
-            q = self.q if actor_state is None else actor_state["q"]
-            return self.steering[self._greedy(self._rows(q, obs))]
+    def greedy(self, state: State, obs: Tensor) -> Tensor:
+        return self.steering[self._greedy(self._rows(state["q"], obs))]
 
-        return greedy
-
-    # ------------------------------------------------------------------ parameters
-    def actor_state(self) -> dict[str, Tensor]:
-        """The Q table: a tabular learner's controller is its greedy policy."""
-        return {"q": self.q.clone()}
-
-    def load_actor_state(self, actor_state: dict[str, Tensor], mask: Tensor) -> None:
-        masked_copy_(self.q, actor_state["q"], mask)
-
-    def parameter_state(self) -> dict[str, Tensor]:
-        return {"q": self.q.clone()}
-
-    def restore_parameters(self, state: dict[str, Tensor], mask: Tensor) -> None:
-        masked_copy_(self.q, state["q"], mask)
-        self.eligibility.masked_fill_(mask.view(-1, 1, 1, 1), 0.0)
-
-    def nonfinite(self) -> dict[str, Tensor]:
-        return {"q": ~torch.isfinite(self.q).flatten(1).all(1)}
-
-    def state_dict(self) -> dict:
-        return {"q": self.q.clone(), "eligibility": self.eligibility.clone(), "alpha": self.alpha.clone(),
-                "epsilon": self.epsilon.clone()}
-
-    def load_state_dict(self, state: dict) -> None:
-        for name in ("q", "eligibility", "alpha", "epsilon"):
-            getattr(self, name).copy_(state[name])

@@ -8,7 +8,8 @@ approximates Q(s, a).  Per tick, for every learner at once:
     critic:  e ← γλ e + ∂Q/∂φ;  φ ← φ + η Δ e                          eqs. (6), (30)   (TDLambda)
     actor:   φ ← φ + ξ Δ (u_c − u)/σ_n ∂u/∂φ                           eq. (31)         (TDLambda, λ = 0)
 
-with η and ξ decreasing linearly over the episodes (eqs. (38)–(39)).
+with η and ξ decreasing linearly over the episodes (eqs. (38)–(39)).  The gradients are the closed forms that
+the TSK layer owns (eqs. (25), (28), (29)); the traces and updates are :func:`fuzzytorch.optim.td_lambda`.
 """
 
 from __future__ import annotations
@@ -16,13 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
-from fuzzytorch.agents.base import Agent, Policy, Transition, masked_copy_
+from fuzzytorch.agents.base import Agent, State, Transition, prefixed, sub
 from fuzzytorch.nn import TSK
-from fuzzytorch.optim import TDLambda
+from fuzzytorch.optim import Traces, td_lambda
 
 
 @dataclass
@@ -101,6 +102,10 @@ def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, devic
 class QLFISAgent(Agent):
     """QLFIS for ``learners`` independent learners of one role (pursuer or evader).
 
+    State (``self.state()``): ``actor.*`` and ``critic.*`` (the two TSKs' parameters), ``critic_trace.*`` (the
+    critic's eligibility traces, one per trained parameter), ``critic_lr`` and ``actor_lr`` (η and ξ, set at each
+    episode start), ``noise_std`` (σ_n) and ``keys`` (the learners' random keys), each ``(L, …)``.
+
     Args:
         cfg: hyper-parameters.
         learners: number of learners ``L``.
@@ -118,25 +123,25 @@ class QLFISAgent(Agent):
         super().__init__(learners)
         self.cfg = cfg
         self.episodes = episodes
+        self.stream = stream
+        self.max_steer = max_steer
         self.actor = build_fuzzy_actor(cfg, learners, dtype, device)
         self.critic = self._build_critic(cfg, learners, max_steer, dtype, device)
-        actor_params = self._trainable(self.actor)
-        critic_params = self._trainable(self.critic)
+        self.actor_trained = TSK.PARAMETERS if cfg.tune_inputs else ("consequents",)
+        self.critic_trained = self._critic_trained()
+        self.critic_trace = Traces((k, p) for k, p in self.critic.named_parameters() if k in self.critic_trained)
         zeros = torch.zeros(learners, dtype=dtype, device=device)
-        self.critic_opt = TDLambda(critic_params, lr=zeros.clone(), gamma=cfg.gamma, lam=cfg.lam)
-        self.actor_opt = TDLambda(actor_params, lr=zeros.clone(), gamma=1.0, lam=0.0)  # eq. (31): no trace
-        self.noise_std = torch.full((learners,), cfg.exploration_std, dtype=dtype, device=device)
-        self.noise = rng.BlockedNormal(keys.to(device), stream, dtype=dtype)
+        self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners).clone())
+        self.register_buffer("noise_std", torch.full_like(zeros, cfg.exploration_std))  # σ_n
+        self.register_buffer("critic_lr", zeros.clone())  # η, eq. (38)
+        self.register_buffer("actor_lr", zeros.clone())  # ξ, eq. (39)
 
-    def _trainable(self, tsk: TSK) -> list[Tensor]:
-        if self.cfg.tune_inputs:
-            return list(tsk.parameters())
-        tsk.antecedent.requires_grad_(False)
-        return [tsk.consequents]
+    def _critic_trained(self) -> tuple[str, ...]:
+        return TSK.PARAMETERS if self.cfg.tune_inputs else ("consequents",)
 
     @staticmethod
     def _build_critic(cfg: QLFISConfig, learners: int, max_steer: float, dtype: torch.dtype,
-                      device: torch.device | str) -> TSK:
+                      device: torch.device | str) -> nn.Module:
         c_d, s_d = _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)
         c_dd, s_dd = _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap)
         centers, sigmas, names = [c_d, c_dd], [s_d, s_dd], ["delta", "delta_dot"]
@@ -148,94 +153,62 @@ class QLFISAgent(Agent):
         return TSK(len(names), 1, cfg.n_mfs, learners=learners, centers=torch.stack(centers),
                    sigmas=torch.stack(sigmas), input_names=names, output_names=["Q"], dtype=dtype, device=device)
 
-    def _q(self, obs: Tensor, action: Tensor) -> Tensor:
+    # ------------------------------------------------------------------ the approximators
+    def critic_input(self, obs: Tensor, action: Tensor) -> Tensor:
+        """What the critic sees: (δ, δ̇, a) (``critic_inputs="state_action"``) or (δ, δ̇)."""
         x = obs[..., :2]
         if self.cfg.critic_inputs == "state_action":
             x = torch.cat([x, action.unsqueeze(-1)], dim=-1)
-        return self.critic(x).squeeze(-1)
+        return x
 
-    def _u(self, obs: Tensor) -> Tensor:
-        return self.actor(obs[..., :2]).squeeze(-1)  # eq. (33)
+    def u(self, state: State, obs: Tensor) -> Tensor:
+        """The FLC's steering ``u = FLC(δ, δ̇)``, eq. (33), for observations ``(L, *, 4)``."""
+        return torch.func.functional_call(self.actor, sub(state, "actor"), (obs[..., :2],)).squeeze(-1)
 
-    def begin_episode(self, mask: Tensor, episode: Tensor) -> None:
+    def q(self, state: State, obs: Tensor, action: Tensor) -> Tensor:
+        """The critic's ``Q(s, a)`` for observations ``(L, *, 4)`` and actions ``(L, *)``."""
+        x = self.critic_input(obs, action)
+        return torch.func.functional_call(self.critic, sub(state, "critic"), (x,)).squeeze(-1)
+
+    # ------------------------------------------------------------------ the protocol
+    def begin_episode(self, state: State, mask: Tensor, episode: Tensor) -> State:
         cfg = self.cfg
-        progress = episode.to(self.noise_std.dtype) / self.episodes
+        progress = episode.to(state["critic_lr"].dtype) / self.episodes
         eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
         xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
-        critic_lr, actor_lr = self.critic_opt.param_groups[0]["lr"], self.actor_opt.param_groups[0]["lr"]
-        critic_lr.copy_(torch.where(mask, eta, critic_lr))
-        actor_lr.copy_(torch.where(mask, xi, actor_lr))
+        new = dict(state)
+        new["critic_lr"] = torch.where(mask, eta, state["critic_lr"])
+        new["actor_lr"] = torch.where(mask, xi, state["actor_lr"])
         if cfg.exploration_decay == "inverse_episode":
-            std = cfg.exploration_std / episode.to(self.noise_std.dtype)
-            self.noise_std.copy_(torch.where(mask, std, self.noise_std))
-        self.critic_opt.reset_traces(mask)  # traces start at 0 each episode (e_0 = 0, eq. (6))
+            std = cfg.exploration_std / episode.to(state["noise_std"].dtype)
+            new["noise_std"] = torch.where(mask, std, state["noise_std"])
+        for name, trace in sub(state, "critic_trace").items():  # e_0 = 0 each episode, eq. (6)
+            keep = mask.view(-1, *([1] * (trace.dim() - 1)))
+            new[f"critic_trace.{name}"] = torch.where(keep, torch.zeros_like(trace), trace)
+        return new
 
-    @torch.no_grad()
-    def act(self, obs: Tensor, steps: Tensor) -> Tensor:
-        return self._u(obs) + self.noise_std * self.noise(steps)  # u_c = u + n(0, σ_n)
+    def act(self, state: State, obs: Tensor, steps: Tensor) -> Tensor:
+        u = self.u(state, obs)
+        return u + state["noise_std"] * rng.normal(state["keys"], self.stream, steps, u.dtype)  # u + n(0, σ_n)
 
-    def learn(self, t: Transition) -> Tensor:
+    def learn(self, state: State, t: Transition) -> tuple[State, Tensor]:
         cfg = self.cfg
-        with torch.no_grad():
-            next_q = self._q(t.next_obs, self._u(t.next_obs))  # max_a Q(s', a) taken at the greedy action
-            final = t.terminated if cfg.bootstrap_on_truncation else t.terminated | t.truncated
-            target = t.reward + cfg.gamma * torch.where(final, torch.zeros_like(next_q), next_q)
-        q = self._q(t.obs, t.applied)
-        td_error = (target - q).detach()  # eq. (5)
+        next_q = self.q(state, t.next_obs, self.u(state, t.next_obs))  # max_a Q(s', a) at the greedy action
+        final = t.terminated if cfg.bootstrap_on_truncation else t.terminated | t.truncated
+        target = t.reward + cfg.gamma * torch.where(final, torch.zeros_like(next_q), next_q)
+        critic = sub(state, "critic")
+        q, dq = self.critic.output_and_gradients(self.critic_input(t.obs, t.applied), critic)
+        td_error = target - q  # eq. (5)
         update = t.active & torch.isfinite(td_error)  # a non-finite TD error is reported, never applied
-        self.critic_opt.zero_grad(set_to_none=False)
-        q.sum().backward()  # learners' graphs are disjoint: each gets its own ∂Q/∂φ
-        self.critic_opt.step(td_error, active=update)  # eqs. (6), (30)
-        u = self._u(t.obs)
-        signal = td_error * (t.action - u.detach()) / self.noise_std  # Δ (u_c − u) / σ_n
-        self.actor_opt.zero_grad(set_to_none=False)
-        u.sum().backward()
-        self.actor_opt.step(signal, active=update)  # eq. (31)
-        return td_error
+        critic, traces = td_lambda(critic, {k: dq[k] for k in self.critic_trained}, td_error, state["critic_lr"],
+                                   cfg.gamma * cfg.lam, traces=sub(state, "critic_trace"), active=update)  # (6), (30)
+        actor = sub(state, "actor")
+        u, du = self.actor.output_and_gradients(t.obs[..., :2], actor)
+        signal = td_error * (t.action - u) / state["noise_std"]  # Δ (u_c − u) / σ_n
+        actor, _ = td_lambda(actor, {k: du[k] for k in self.actor_trained}, signal, state["actor_lr"], 0.0,
+                             active=update)  # eq. (31): no trace
+        new = {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"), **prefixed(actor, "actor")}
+        return new, td_error
 
-    def policy(self, actor_state: dict[str, Tensor] | None = None) -> Policy:
-        if actor_state is None:
-            return self._u
-
-        def greedy(obs: Tensor) -> Tensor:
-            return torch.func.functional_call(self.actor, actor_state, (obs[..., :2],)).squeeze(-1)
-
-        return greedy
-
-    def actor_state(self) -> dict[str, Tensor]:
-        return {k: v.detach().clone() for k, v in self.actor.named_parameters()}
-
-    def load_actor_state(self, actor_state: dict[str, Tensor], mask: Tensor) -> None:
-        for name, p in self.actor.named_parameters():
-            masked_copy_(p, actor_state[name], mask)
-
-    def _named_parameters(self):
-        yield from (("actor." + k, v) for k, v in self.actor.named_parameters())
-        yield from (("critic." + k, v) for k, v in self.critic.named_parameters())
-
-    def parameter_state(self) -> dict[str, Tensor]:
-        return {k: v.detach().clone() for k, v in self._named_parameters()}
-
-    def restore_parameters(self, state: dict[str, Tensor], mask: Tensor) -> None:
-        for name, p in self._named_parameters():
-            masked_copy_(p, state[name], mask)
-        self.critic_opt.reset_traces(mask)
-
-    def nonfinite(self) -> dict[str, Tensor]:
-        return {k: ~torch.isfinite(v.detach()).flatten(1).all(1) for k, v in self._named_parameters()}
-
-    def state_dict(self) -> dict:
-        return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
-            "noise_std": self.noise_std.clone(),
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.noise_std.copy_(state["noise_std"])
+    def greedy(self, state: State, obs: Tensor) -> Tensor:
+        return self.u(state, obs)

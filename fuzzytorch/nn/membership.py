@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from . import functional as F
 from ._learners import check_input, check_learners, expand_to_learners, view_for_input
 
 
@@ -130,8 +131,8 @@ class GaussianMF(nn.Module):
         """Log-memberships ``-((x - m) / s)^2`` of every input in every set, shape ``(..., N, M)``."""
         check_input(x, self.learners, self.in_features, type(self).__name__)
         centers = view_for_input(self.centers, self.learners, x)
-        widths = view_for_input(self.widths, self.learners, x)
-        return -(((x.unsqueeze(-1) - centers) / widths) ** 2)  # log of eq. (10)
+        sigmas = view_for_input(self.sigmas, self.learners, x)
+        return F.gaussian_log_memberships(x, centers, sigmas)  # log of eq. (10)
 
     def memberships(self, x: Tensor) -> Tensor:
         """Membership values of eq. (10), ``exp`` of :meth:`forward`."""

@@ -7,6 +7,8 @@ import itertools
 import torch
 from torch import Tensor, nn
 
+from . import functional as F
+
 
 class GridRuleBase(nn.Module):
     r"""All ``M ** N`` rules that pick one of ``M`` sets on each of ``N`` inputs (the paper's Fig. 2).
@@ -19,7 +21,10 @@ class GridRuleBase(nn.Module):
     .. math:: \log \omega_r = \sum_i \log \mu_{i, \text{rule\_index}[r, i]}(x_i)  \quad \text{eq. (11)}
 
     and normalised by a softmax, which is eq. (12) without the 0/0 that a raw product gives far from every
-    centre.  The rule table is an integer buffer applied by indexing, never a Python loop over rules.
+    centre.  The rule table ``rule_index`` is an integer buffer (it names each rule's sets, for decision tables and
+    :meth:`incidence`); the sums themselves are one broadcast add per input
+    (:func:`fuzzytorch.nn.functional.grid_log_firing`), never a Python loop over rules, which gives the same
+    numbers as gathering by the table and compiles to loops that vectorise over the batch.
 
     Shape:
         - Input: log-memberships ``(*, N, M)``.
@@ -53,7 +58,7 @@ class GridRuleBase(nn.Module):
                 f"GridRuleBase expects log-memberships of shape (*, {self.in_features}, {self.n_mfs}), "
                 f"got {tuple(log_memberships.shape)}"
             )
-        return log_memberships[..., self.input_index, self.rule_index].sum(-1)  # eq. (11), log domain
+        return F.grid_log_firing(log_memberships)  # eq. (11), log domain; rule r uses rule_index[r]
 
     def normalized(self, log_memberships: Tensor) -> Tensor:
         """Normalised firing strengths of eq. (12), a softmax over the log firing strengths."""

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
 
+from . import functional as F
 from ._learners import check_input, check_learners, expand_to_learners, view_for_input
 from .membership import GaussianMF, default_mf_labels
 from .rules import GridRuleBase
@@ -116,23 +117,46 @@ class TSK(nn.Module):
         with torch.no_grad():
             self.consequents.copy_(self._initial_consequents)
 
+    PARAMETERS = ("antecedent.centers", "antecedent.sigmas", "consequents")
+
     def firing_strengths(self, x: Tensor) -> Tensor:
         """Normalised firing strengths ``w_bar`` of eq. (12), shape ``(..., R)``."""
         return self.rules.normalized(self.antecedent(x))
 
+    def _parameters_for(self, x: Tensor, params: Mapping[str, Tensor] | None) -> tuple[Tensor, Tensor, Tensor]:
+        own = {"antecedent.centers": self.antecedent.centers, "antecedent.sigmas": self.antecedent.sigmas,
+               "consequents": self.consequents}
+        if params is not None:
+            own.update({k: v for k, v in params.items() if k in own})
+        return tuple(view_for_input(own[name], self.learners, x) for name in self.PARAMETERS)
+
     def forward(self, x: Tensor, return_firing: bool = False) -> Tensor | tuple[Tensor, Tensor]:
         """The crisp output of eq. (14) (and, on request, the normalised firing strengths)."""
         check_input(x, self.learners, self.in_features, type(self).__name__)
-        firing = self.firing_strengths(x)
-        consequents = view_for_input(self.consequents, self.learners, x)
-        if self.order == 0:
-            out = (firing.unsqueeze(-1) * consequents).sum(-2)  # eqs. (13)-(14)
-        else:
-            ones = torch.ones_like(x[..., :1])
-            x1 = torch.cat([x, ones], dim=-1)
-            rule_outputs = (consequents * x1[..., None, None, :]).sum(-1)  # (..., R, out)
-            out = (firing.unsqueeze(-1) * rule_outputs).sum(-2)
-        return (out, firing) if return_firing else out
+        centers, sigmas, consequents = self._parameters_for(x, None)
+        out = F.tsk(x, centers, sigmas, consequents, self.order)  # eqs. (10)-(14)
+        return (out, F.tsk_firing(x, centers, sigmas)) if return_firing else out
+
+    def output_and_gradients(self, x: Tensor, params: Mapping[str, Tensor] | None = None
+                             ) -> tuple[Tensor, dict[str, Tensor]]:
+        """The output ``(L, *)`` of a single-output system and the closed-form ``∂y/∂φ`` of every parameter, per
+        batch element (eqs. (25), (28), (29); :func:`fuzzytorch.nn.functional.tsk_output_and_gradients`).
+
+        Args:
+            x: inputs ``(L, *, N)`` (``(*, N)`` without learners).
+            params: parameter values by name (``"antecedent.centers"``, ``"antecedent.sigmas"``,
+                ``"consequents"``, as :meth:`named_parameters` and ``torch.func.functional_call`` name them), in
+                place of the layer's own; missing names use the layer's.
+
+        Returns:
+            ``(y, grads)``: ``grads[name]`` has the parameter's shape with the batch of ``x`` in front; with one
+            input per learner (``x`` ``(L, N)``) that is exactly the parameter's shape, each learner's own gradient.
+        """
+        check_input(x, self.learners, self.in_features, type(self).__name__)
+        if self.out_features != 1:
+            raise ValueError(f"output_and_gradients needs out_features=1, this TSK has {self.out_features}")
+        out = F.tsk_output_and_gradients(x, *self._parameters_for(x, params), self.order)
+        return out.output, dict(zip(self.PARAMETERS, (out.centers, out.sigmas, out.consequents), strict=True))
 
     def decision_table(self, learner: int | None = None, output: int = 0) -> DecisionTable:
         """The consequents as a labelled table (the paper's Table I layout) and IF–THEN rules.

@@ -1,5 +1,5 @@
 """Optimizers for reinforcement learning with function approximation."""
 
-from .td_lambda import TDLambda
+from .td_lambda import TDLambda, Traces, td_lambda
 
-__all__ = ["TDLambda"]
+__all__ = ["TDLambda", "Traces", "td_lambda"]

@@ -1,11 +1,17 @@
-"""TD(λ) with an eligibility trace per parameter, eqs. (6), (7), (30) and (31) of Desouky & Schwartz (2011)."""
+"""TD(λ) with an eligibility trace per parameter, eqs. (6), (7), (30) and (31) of Desouky & Schwartz (2011).
+
+:func:`td_lambda` is the update, written once and pure (new tensors out, nothing changed in place), so that it
+runs inside compiled training ticks; :class:`TDLambda` is the ``torch.optim`` shell around it for imperative loops
+(``backward()`` then ``step(td_error)``), as ``torch.optim.SGD.step`` calls ``sgd()``.  :class:`Traces` holds a
+module's traces as buffers, for agents that carry them in their own state.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 from torch.optim import Optimizer
 
 
@@ -29,6 +35,62 @@ def _per_learner(value: Tensor, param: Tensor, name: str) -> Tensor:
         f"{name} must be a scalar or have shape (L,) matching the learner dim of every parameter; got "
         f"{tuple(value.shape)} for a parameter of shape {tuple(param.shape)}"
     )
+
+
+def td_lambda(params: Mapping[str, Tensor], grads: Mapping[str, Tensor], td_error: float | Tensor,
+              lr: float | Tensor, decay: float, traces: Mapping[str, Tensor] | None = None,
+              active: Tensor | None = None) -> tuple[dict[str, Tensor], dict[str, Tensor] | None]:
+    r"""One TD(λ) step for every parameter that has a gradient, as new tensors.
+
+    .. math::
+        e \leftarrow \text{decay} \cdot e + g \quad \text{eq. (6)}, \qquad
+        \phi \leftarrow \phi + \text{lr} \cdot \text{td\_error} \cdot e \quad \text{eqs. (7), (30), (31)}
+
+    Args:
+        params: parameters by name, each ``(L, …)`` (or without a learner dim when ``td_error``, ``lr`` and
+            ``active`` are scalars).
+        grads: ``∂f/∂φ`` by name, for the parameters that learn (a subset of ``params``, same shapes).
+        td_error: the TD error (or the actor's signal), a scalar or ``(L,)``.
+        lr: learning rate ``≥ 0``, a scalar or ``(L,)``.
+        decay: ``γλ``.
+        traces: the eligibility traces by name, for every name in ``grads``; ``None`` is λ = 0 (the trace is the
+            gradient itself, eq. (31)) and keeps no trace.
+        active: bool ``(L,)``: only these learners move (the others keep parameters and traces).
+
+    Returns:
+        ``(params, traces)``: dicts with every name of the inputs, the untouched ones passed through.
+    """
+    new_params, new_traces = dict(params), (dict(traces) if traces is not None else None)
+    for name, grad in grads.items():
+        p = params[name]
+        trace = grad if traces is None else traces[name] * decay + grad  # eq. (6)
+        rate = _per_learner(torch.as_tensor(lr, dtype=p.dtype, device=p.device), p, "lr")
+        update = rate * _per_learner(torch.as_tensor(td_error, dtype=p.dtype, device=p.device), p, "td_error") * trace
+        # eqs. (7), (30), (31)
+        if active is None:
+            new_params[name] = p + update
+        else:
+            keep = _per_learner(active, p, "active")
+            new_params[name] = torch.where(keep, p + update, p)
+        if new_traces is not None:
+            new_traces[name] = trace if active is None else torch.where(keep, trace, traces[name])
+    return new_params, new_traces
+
+
+class Traces(nn.Module):
+    """Eligibility traces as buffers named like the parameters they follow (``Traces(critic.named_parameters())``
+    has a buffer ``antecedent.centers`` for the parameter ``antecedent.centers``), all zeros at first."""
+
+    def __init__(self, named_parameters: Iterable[tuple[str, Tensor]]) -> None:
+        super().__init__()
+        for name, p in named_parameters:
+            *path, leaf = name.split(".")
+            module: nn.Module = self
+            for part in path:
+                if not hasattr(module, part):
+                    module.add_module(part, nn.Module())
+                module = getattr(module, part)
+            module.register_buffer(leaf, torch.zeros_like(p, memory_format=torch.contiguous_format).detach())
 
 
 class TDLambda(Optimizer):
@@ -85,22 +147,17 @@ class TDLambda(Optimizer):
     def step(self, td_error: float | Tensor, active: Tensor | None = None) -> None:  # type: ignore[override]
         """Decay the traces, add ``p.grad`` to them, and move each parameter by ``lr · td_error · trace``."""
         for group in self.param_groups:
-            decay = group["gamma"] * group["lam"]
-            for p in group["params"]:
-                if p.grad is None:
-                    continue
-                td = _per_learner(torch.as_tensor(td_error, dtype=p.dtype, device=p.device), p, "td_error")
-                lr = _per_learner(torch.as_tensor(group["lr"], dtype=p.dtype, device=p.device), p, "lr")
-                trace = self.eligibility(p)
-                new_trace = trace * decay + p.grad  # eq. (6)
-                update = lr * td * new_trace  # eqs. (7), (30), (31)
-                if active is None:
-                    trace.copy_(new_trace)
-                    p.add_(update)
-                else:
-                    keep = _per_learner(active, p, "active")
-                    trace.copy_(torch.where(keep, new_trace, trace))
-                    p.add_(torch.where(keep, update, torch.zeros_like(update)))
+            params = {i: p for i, p in enumerate(group["params"]) if p.grad is not None}
+            if not params:
+                continue
+            like = next(iter(params.values()))
+            td = torch.as_tensor(td_error, dtype=like.dtype, device=like.device)
+            new_params, new_traces = td_lambda(
+                params, {i: p.grad for i, p in params.items()}, td, group["lr"], group["gamma"] * group["lam"],
+                traces={i: self.eligibility(p) for i, p in params.items()}, active=active)
+            for i, p in params.items():
+                self.eligibility(p).copy_(new_traces[i])
+                p.copy_(new_params[i])
 
     @torch.no_grad()
     def reset_traces(self, mask: Tensor | None = None) -> None:

@@ -15,9 +15,7 @@ from typing import Any
 from omegaconf import MISSING
 
 from fuzzytorch._checks import check_choice, check_range
-from fuzzytorch.agents.dai import DaiConfig
-from fuzzytorch.agents.qlearning import QLearningConfig
-from fuzzytorch.agents.qlfis import QLFISConfig
+from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
 
 # The paper's evaluation starts (Table II for cases 1 and 3, Table IV for case 2).
@@ -62,13 +60,6 @@ class GameConfig:
 
 
 @dataclass
-class ClassicalConfig:
-    """``method=classical``: both players play their classical strategies; nothing is trained."""
-
-    name: str = "classical"
-
-
-@dataclass
 class TrainConfig:
     """The training budget and the training starts (§6: "randomly chosen from a set of 64 positions").
 
@@ -82,11 +73,10 @@ class TrainConfig:
     start_extent: float = 10.0
     checkpoint_every: int = 100  # episodes (of the slowest learner) between checkpoints
     progress: bool = True  # a progress bar when stderr is a terminal
-    engine: str = "fused"  # how ticks run: "fused" (QLFIS/classical players: up to fused_ticks ticks per call of
-    # one compiled kernel, training/fused.py; other agents fall back to the plain loop) or "autograd" (the plain loop)
-    fused_ticks: int = 64  # ticks per call of the fused engine, at most (a lone learner's call ends with its episode)
-    # The fused engine compiles its kernel (true, ~10 s), runs it eagerly (false), or, null, compiles unless the
-    # run is short (under 20k ticks: episodes, or stop_after, × game.max_steps)
+    # The engine plays up to `chunk` ticks of every learner per call (a lone learner's call ends with its episode),
+    # compiled (true), eagerly (false: the same functions, one tick at a time) or, null, compiled when the work
+    # (learners × ticks) is large enough to repay the compile (training/engine.py)
+    chunk: int = 64
     compile: bool | None = None
 
     def __post_init__(self) -> None:
@@ -96,8 +86,7 @@ class TrainConfig:
         check_range("train", "start_grid", self.start_grid, 1, 64)
         check_range("train", "start_extent", self.start_extent, 0, None, low_open=True)
         check_range("train", "checkpoint_every", self.checkpoint_every, 1, None)
-        check_choice("train", "engine", self.engine, ("autograd", "fused"))
-        check_range("train", "fused_ticks", self.fused_ticks, 1, 256)
+        check_range("train", "chunk", self.chunk, 1, 4096)
 
 
 @dataclass
@@ -143,7 +132,7 @@ class Config:
     """The whole run: ``python train.py game=case2 method=qlfis learners=32 seed=0``."""
 
     game: GameConfig = field(default_factory=GameConfig)
-    method: Any = MISSING  # one of METHOD_SCHEMAS, chosen by the `method` config group
+    method: Any = MISSING  # a schema of fuzzytorch.agents.METHODS, chosen by the `method` config group
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     log: LogConfig = field(default_factory=LogConfig)
@@ -171,10 +160,6 @@ class Config:
         return self.eval.positions if self.eval.positions is not None else PAPER_POSITIONS[self.game.case]
 
 
-METHOD_SCHEMAS: dict[str, type] = {"qlfis": QLFISConfig, "classical": ClassicalConfig, "qlearning": QLearningConfig,
-                                   "dai": DaiConfig}
-
-
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (``conf/`` files extend them)."""
     from hydra.core.config_store import ConfigStore
@@ -182,8 +167,8 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
     cs.store(group="game", name="base_game", node=GameConfig)
-    for name, schema in METHOD_SCHEMAS.items():
-        cs.store(group="method", name=f"base_{name}", node=schema)
+    for name, method in METHODS.items():
+        cs.store(group="method", name=f"base_{name}", node=method.schema)
 
 
 def to_config(cfg: Any) -> Config:
@@ -194,7 +179,7 @@ def to_config(cfg: Any) -> Config:
 
     obj = OmegaConf.to_object(cfg)
     if isinstance(obj, dict):  # composed without the schema (e.g. a bare yaml): build the dataclasses here
-        method = METHOD_SCHEMAS[obj["method"]["name"]](**obj["method"])
+        method = METHODS[obj["method"]["name"]].schema(**obj["method"])
         obj = Config(game=GameConfig(**obj["game"]), method=method, train=TrainConfig(**obj.get("train", {})),
                      eval=EvalConfig(**obj.get("eval", {})), log=LogConfig(**obj.get("log", {})),
                      **{k: v for k, v in obj.items() if k not in ("game", "method", "train", "eval", "log")})
@@ -207,4 +192,4 @@ def config_from_dict(data: dict) -> Config:
     kwargs = {k: v for k, v in data.items() if k not in (*sections, "method")}
     kwargs.update({k: cls(**data[k]) for k, cls in sections.items() if k in data})
     method = data["method"]
-    return Config(method=METHOD_SCHEMAS[method["name"]](**method), **kwargs)
+    return Config(method=METHODS[method["name"]].schema(**method), **kwargs)

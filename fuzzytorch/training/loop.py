@@ -19,12 +19,13 @@ from torch import Tensor
 
 from fuzzytorch import rng
 from fuzzytorch.agents import make_agent
-from fuzzytorch.agents.base import Agent, Transition, masked_copy_
+from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
-from fuzzytorch.games import PursuitEvasion, capture_times, classical_policies, select_state
+from fuzzytorch.games import PursuitEvasion, capture_times, classical_policies
 from fuzzytorch.training.config import Config
+from fuzzytorch.training.engine import Engine
+from fuzzytorch.training.tick import ROLES, Tick, TickResult, TickState
 
-ROLES = ("pursuer", "evader")
 log = logging.getLogger("fuzzytorch")
 
 
@@ -59,22 +60,6 @@ def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtyp
     stream = rng.EXPLORATION if role == "pursuer" else rng.EXPLORATION + 100
     return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=max_steer,
                       episodes=cfg.train.episodes, dtype=dtype, device=cfg.device, stream=stream)
-
-
-def make_engine(name: str, trainer: Trainer):
-    """The tick engine: ``None`` for the plain per-tick loop (:meth:`Trainer.tick`, autograd + TDLambda), or the
-    fused engine (:mod:`fuzzytorch.training.fused`); agents it does not run fall back to the plain loop, logged."""
-    if name == "autograd":
-        return None
-    if name == "fused":
-        from fuzzytorch.training.fused import FusedEngine, unsupported
-
-        reason = unsupported(trainer)
-        if reason is None:
-            return FusedEngine(trainer, trainer.cfg.train.fused_ticks, trainer.cfg.train.compile)
-        log.info("train.engine=fused: %s; using the plain loop", reason)
-        return None
-    raise ValueError(f"train.engine must be one of ['autograd', 'fused'], got {name!r}")
 
 
 @dataclass
@@ -112,7 +97,6 @@ class Trainer:
         self.frozen = torch.zeros(L, dtype=torch.bool, device=self.device)  # diverged
         self.paused = torch.zeros(L, dtype=torch.bool, device=self.device)  # stopped at an episode end
         self.state = self.game.initial_state(self._starts_for(self.episode))
-        self.obs = self.game.observe_both(self.state)
         self.episode_return = torch.zeros(L, dtype=self.dtype, device=self.device)
         self.episode_td = torch.zeros(L, dtype=self.dtype, device=self.device)
 
@@ -126,21 +110,24 @@ class Trainer:
         # Best controller per learner and role, chosen by greedy evaluation every `eval.every` episodes.
         self.best_score = {role: np.full(L, np.inf) for role in self.learning}
         self.best_episode = {role: np.zeros(L, dtype=np.int64) for role in self.learning}
-        self.best_actor = {role: self.agents[role].actor_state() for role in self.learning}
-        self.pending: dict[int, dict] = {}  # evaluation round -> actor snapshots and who submitted
+        self.best_actor = {role: self.agents[role].controller() for role in self.learning}
+        self.pending: dict[int, dict] = {}  # evaluation round -> controller snapshots and who submitted
         self.eval_history: list[dict] = []
-        self.last_good = {role: self.agents[role].parameter_state() for role in self.learning}
+        self.last_good = {role: _clone(self.agents[role].state()) for role in self.learning}
 
         self.learning_time = 0.0
         self.eval_time = 0.0
+        self.compile_time = 0.0
         self.logged_upto = 0
         self.stop_requested = False
         self.callbacks: list = []  # called as cb(trainer, episode) when every learner has finished `episode`
         # The return logged is the pursuer's (eq. (37)) unless only the evader learns.
         self.return_sign = -1.0 if self.learning == ["evader"] else 1.0
-        self.engine = make_engine(cfg.train.engine, self)
+        self.tick_function = Tick(self.game, self.agents, self.return_sign)
+        budget = (cfg.train.stop_after or E) * self.game.max_steps  # ticks, at most
+        self.engine = Engine(self.tick_function, L, cfg.train.chunk, cfg.train.compile, work_ticks=budget)
         for role in self.learning:
-            self.agents[role].begin_episode(torch.ones(L, dtype=torch.bool, device=self.device), self.episode)
+            self._begin_episodes(role, torch.ones(L, dtype=torch.bool, device=self.device))
 
     # ------------------------------------------------------------------ helpers
     def _starts_for(self, episode: Tensor) -> Tensor:
@@ -163,46 +150,48 @@ class Trainer:
 
     # ------------------------------------------------------------------ the loop
     def train(self) -> None:
-        """Run ticks until every learner has finished, diverged or paused (``train.stop_after``, Ctrl-C)."""
+        """Run chunks of ticks until every learner has finished, diverged or paused (``train.stop_after``,
+        Ctrl-C)."""
         self._resume_paused()
         while bool(self.running.any()):
             start, eval_before = time.perf_counter(), self.eval_time
-            ended, captured, bad = self.engine.run(self) if self.engine is not None else self.tick()
+            compile_before = self.engine.compile_seconds
+            result = self.engine.run(self.tick_state(), self.running)
+            self._apply(result)
+            ended, captured, bad = result.ended, result.captured, result.bad
             if bool(bad.any()):
                 self._freeze(bad)
             if bool(ended.any()):
                 self._end_episodes(ended & ~bad, captured)
-            self.learning_time += time.perf_counter() - start - (self.eval_time - eval_before)  # evaluation excluded
+            self.compile_time += self.engine.compile_seconds - compile_before
+            # evaluation and compile excluded: learning time is the time spent playing and learning
+            self.learning_time += (time.perf_counter() - start - (self.eval_time - eval_before)
+                                   - (self.engine.compile_seconds - compile_before))
         self._evaluate_ready_rounds()
 
+    def tick_state(self) -> TickState:
+        """What the engine plays from: the games, every agent's state, the counters (tensors of this trainer and
+        its agents, not copies)."""
+        return TickState(self.state, {role: agent.state() for role, agent in self.agents.items()}, self.steps,
+                         self.episode_return, self.episode_td)
+
+    def _apply(self, result: TickResult) -> None:
+        s = result.state
+        self.state, self.steps = s.game, s.steps
+        self.episode_return, self.episode_td = s.episode_return, s.episode_td
+        for role, agent in self.agents.items():
+            agent.load_state(s.agents[role])
+
     def tick(self) -> tuple[Tensor, Tensor, Tensor]:
-        """One step of every running learner's game and one update of its agents.
+        """One tick of every running learner, eagerly (the engine's unit of work; for tests and inspection).
 
         Returns bool ``(L,)`` masks: episodes that ended, ended by capture, and learners whose TD error became
-        non-finite.  A fused engine (``train.engine``) returns the same three masks after several ticks, in which
-        a learner whose episode ended (or diverged) sits still until the chunk ends.
+        non-finite.  The caller handles them as :meth:`train` does.
         """
-        game, running = self.game, self.running
-        obs_p, obs_e = self.obs
-        pursuer, evader = self.agents["pursuer"], self.agents["evader"]
-        action_p = pursuer.act(obs_p, self.steps)
-        action_e = evader.act(obs_e, self.steps)
-        result = game.step(self.state, action_p, action_e)
-        next_p, next_e = game.observe_both(result.state)
-        term, trunc = result.terminated, result.truncated
-        td_p = pursuer.learn(Transition(obs_p, action_p, result.u_p_applied, result.reward_p, next_p, term, trunc,
-                                        running))
-        td_e = evader.learn(Transition(obs_e, action_e, result.u_e_applied, -result.reward_p, next_e, term, trunc,
-                                       running))
-        self.state = select_state(running, result.state, self.state)
-        self.obs = (next_p, next_e)
-        self.steps += running
-        zero = torch.zeros_like(self.episode_return)
-        self.episode_return += torch.where(running, result.reward_p * self.return_sign, zero)
-        td = td_p.abs() + td_e.abs()
-        self.episode_td += torch.where(running, td, zero)
-        bad = running & ~torch.isfinite(td)
-        return running & (term | trunc), term, bad
+        with torch.no_grad():
+            result = self.tick_function(self.tick_state(), self.running)
+        self._apply(result)
+        return result.ended, result.captured, result.bad
 
     def _end_episodes(self, ended: Tensor, captured: Tensor) -> None:
         """Record the finished episodes, submit evaluation snapshots, and start the next episodes."""
@@ -216,7 +205,7 @@ class Trainer:
         self.returns[learners, cols] = self.episode_return[idx].cpu().numpy()
         self.td_abs[learners, cols] = (self.episode_td[idx].cpu().numpy() / np.maximum(length, 1))
 
-        # Parameters are checked at every episode end; a learner that went non-finite is frozen and restored.
+        # The state is checked at every episode end; a learner that went non-finite is frozen and restored.
         bad = torch.zeros_like(ended)
         for role in self.learning:
             for mask in self.agents[role].nonfinite().values():
@@ -249,13 +238,15 @@ class Trainer:
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask``."""
         self.state = self.game.reset(self.state, mask, self._starts_for(self.episode))
-        self.obs = self.game.observe_both(self.state)
         for role in self.learning:
-            agent = self.agents[role]
-            agent.begin_episode(mask, self.episode)
-            current = agent.parameter_state()
-            for name, value in current.items():
+            self._begin_episodes(role, mask)
+            for name, value in self.agents[role].state().items():
                 masked_copy_(self.last_good[role][name], value, mask)
+
+    def _begin_episodes(self, role: str, mask: Tensor) -> None:
+        agent = self.agents[role]
+        with torch.no_grad():
+            agent.load_state(agent.begin_episode(agent.state(), mask, self.episode))
 
     def _resume_paused(self) -> None:
         """Learners paused at an episode end (a stopped run, now resumed) start their next episode."""
@@ -273,7 +264,7 @@ class Trainer:
             for name, mask in agent.nonfinite().items():
                 for k in (bad & mask).nonzero().view(-1).tolist():
                     names.setdefault(k, (role, []))[1].append(name)
-            agent.restore_parameters(self.last_good[role], bad)
+            agent.load_state(self.last_good[role], bad)
         for k in bad.nonzero().view(-1).tolist():
             role, params = names.get(k, (self.learning[0], ["td_error"]))
             divergence = Divergence(k, int(self.episode[k]), role, params)
@@ -294,11 +285,11 @@ class Trainer:
         for r in rounds:
             slot = self.pending.setdefault(r, {
                 "submitted": torch.zeros_like(mask),
-                "actor": {role: self.agents[role].actor_state() for role in self.learning},
+                "actor": {role: self.agents[role].controller() for role in self.learning},
             })
             who = mask & (self.episode // self.cfg.eval.every == r)
             for role in self.learning:
-                current = self.agents[role].actor_state()
+                current = self.agents[role].controller()
                 for name, value in current.items():
                     masked_copy_(slot["actor"][role][name], value, who)
             slot["submitted"] |= who
@@ -389,7 +380,7 @@ class Trainer:
             "eval_history": [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in rec.items()}
                              for rec in self.eval_history],
             "divergences": [d.as_dict() for d in self.divergences],
-            "time": {"learning": self.learning_time, "eval": self.eval_time},
+            "time": {"learning": self.learning_time, "eval": self.eval_time, "compile": self.compile_time},
             "logged_upto": self.logged_upto,
             "rng": {"torch": torch.get_rng_state(), "keys": self.keys.clone()},
         }
@@ -402,7 +393,6 @@ class Trainer:
         self.episode, self.steps = c["episode"].clone(), c["steps"].clone()
         self.frozen, self.paused = c["frozen"].clone(), c["paused"].clone()
         self.episode_return, self.episode_td = c["episode_return"].clone(), c["episode_td"].clone()
-        self.obs = self.game.observe_both(self.state)
         r = state["records"]
         self.capture_step, self.returns = r["capture_step"].numpy().copy(), r["returns"].numpy().copy()
         self.td_abs, self.lengths = r["td_abs"].numpy().copy(), r["lengths"].numpy().copy()
@@ -417,7 +407,12 @@ class Trainer:
                              for rec in state["eval_history"]]
         self.divergences = [Divergence(**d) for d in state["divergences"]]
         self.learning_time, self.eval_time = state["time"]["learning"], state["time"]["eval"]
+        self.compile_time = state["time"].get("compile", 0.0)
         self.logged_upto = state["logged_upto"]
         torch.set_rng_state(state["rng"]["torch"])
         if not torch.equal(state["rng"]["keys"].to(self.keys.device), self.keys):
             raise ValueError("the checkpoint was written by a run with another seed or number of learners")
+
+
+def _clone(state: dict[str, Tensor]) -> dict[str, Tensor]:
+    return {k: v.clone() for k, v in state.items()}

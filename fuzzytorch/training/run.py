@@ -54,14 +54,13 @@ def load_trainer(checkpoint: str | os.PathLike, map_location: str = "cpu") -> Tr
     From ``best.pt`` the learned roles' actors are the best controllers seen during training.  Use it to look at a
     run: ``trainer.agents["pursuer"].actor.decision_table()``, ``trainer.evaluate(...)``, paths, figures.
     """
-    payload = torch.load(checkpoint, map_location=map_location, weights_only=False)
+    payload = torch.load(checkpoint, map_location=map_location, weights_only=True)
     cfg = config_from_dict(payload["config"])
     cfg.device = map_location
     trainer = Trainer(cfg)
     trainer.load_state_dict(payload["trainer"])
-    everyone = torch.ones(trainer.L, dtype=torch.bool, device=trainer.device)
-    for role, actor_state in payload.get("best_actor", {}).items():
-        trainer.agents[role].load_actor_state(actor_state, everyone)
+    for role, controller in payload.get("best_actor", {}).items():
+        trainer.agents[role].load_state(controller)
     return trainer
 
 
@@ -112,7 +111,7 @@ def run(cfg: Any, out_dir: str | os.PathLike) -> dict:
     torch.set_num_threads(1 if cfg.learners < 256 else max(1, torch.get_num_threads()))
     trainer = Trainer(cfg)
     if cfg.resume:
-        payload = torch.load(cfg.resume, map_location=cfg.device, weights_only=False)
+        payload = torch.load(cfg.resume, map_location=cfg.device, weights_only=True)
         _check_resumable(payload["config"], _config_dict(cfg))
         trainer.load_state_dict(payload["trainer"])
         log.info("resumed from %s at episode %d", cfg.resume, trainer.completed_episodes())
@@ -229,6 +228,7 @@ def build_results(trainer: Trainer) -> dict:
         "learners": cfg.learners,
         "episodes": cfg.train.episodes,
         "learning_time_s": round(trainer.learning_time, 3),
+        "compile_time_s": round(trainer.compile_time, 3),
         "steps": trainer.total_steps(),
         "evaluation": rows,
         "diverged": [d.as_dict() for d in trainer.divergences],

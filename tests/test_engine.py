@@ -1,0 +1,330 @@
+"""The engine runs every agent's own code, eagerly or compiled, with the same results; it knows no agent."""
+
+from __future__ import annotations
+
+import ast
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch.func import functional_call
+
+from fuzzytorch import rng
+from fuzzytorch.agents import (
+    METHODS,
+    Agent,
+    DaiConfig,
+    QLearningConfig,
+    QLFISConfig,
+    output_and_gradients,
+    prefixed,
+    register_method,
+    sub,
+)
+from fuzzytorch.nn import TSK
+from fuzzytorch.optim import Traces, td_lambda
+from fuzzytorch.training import Trainer
+from fuzzytorch.training import engine as engine_module
+from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
+from fuzzytorch.training.engine import Engine, Packer, should_compile
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# 75 steps a game with 16 ticks a chunk: every time-limit end falls inside a chunk.  Near starts and a wide
+# capture radius make untrained pursuers capture too.
+MAX_STEPS, TICKS, CAPTURE_RADIUS, START_EXTENT = 75, 16, 0.5, 2.0
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny tensors: a second thread only adds synchronisation (and, on a busy machine, a lot of it)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+# ---------------------------------------------------------------------------------------------- a user's agent
+@dataclass
+class FirstOrderCriticConfig:
+    """A method a user adds without touching the engine: its schema and its agent."""
+
+    name: str = "first_order_critic"
+    gamma: float = 0.95
+    lam: float = 0.9
+    critic_lr: float = 0.05
+    actor_lr: float = 0.01
+    sigma: float = 0.08
+
+
+class FirstOrderCriticAgent(Agent):
+    """Zero-order TSK actor u(δ, δ̇), first-order TSK critic V(δ, δ̇) trained by TD(λ) with autograd gradients."""
+
+    learns = True
+
+    def __init__(self, cfg, learners, keys, max_steer, episodes, dtype=torch.float64, device="cpu", stream=1):
+        super().__init__(learners)
+        self.cfg, self.stream = cfg, stream
+        ranges = [(-1.0, 1.0), (-2.0, 2.0)]
+        self.actor = TSK(2, 1, 3, learners=learners, ranges=ranges, dtype=dtype)
+        self.critic = TSK(2, 1, 3, order=1, learners=learners, ranges=ranges, dtype=dtype)
+        self.critic_trace = Traces(self.critic.named_parameters())
+        self.register_buffer("keys", keys.clone())
+
+    def begin_episode(self, state, mask, episode):
+        zeroed = {k: torch.where(mask.view(-1, *[1] * (v.dim() - 1)), 0.0, v) for k, v in state.items()
+                  if k.startswith("critic_trace.")}
+        return {**state, **zeroed}
+
+    def greedy(self, state, obs):
+        return functional_call(self.actor, sub(state, "actor"), (obs[..., :2],)).squeeze(-1)
+
+    def act(self, state, obs, steps):
+        u = self.greedy(state, obs)
+        return u + self.cfg.sigma * rng.normal(state["keys"], self.stream, steps, u.dtype)
+
+    def learn(self, state, t):
+        cfg, critic = self.cfg, sub(state, "critic")
+        v_next = functional_call(self.critic, critic, (t.next_obs[..., :2],)).squeeze(-1)
+        target = t.reward + cfg.gamma * torch.where(t.terminated, 0.0, v_next)
+        v, dv = output_and_gradients(self.critic, critic, t.obs[..., :2])  # by torch.func
+        td = target - v.squeeze(-1)
+        ok = t.active & torch.isfinite(td)
+        critic, traces = td_lambda(critic, dv, td, cfg.critic_lr, cfg.gamma * cfg.lam,
+                                   traces=sub(state, "critic_trace"), active=ok)
+        u, du = self.actor.output_and_gradients(t.obs[..., :2], sub(state, "actor"))  # the layer's closed form
+        actor, _ = td_lambda(sub(state, "actor"), du, td * (t.action - u) / cfg.sigma, cfg.actor_lr, 0.0, active=ok)
+        return {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"),
+                **prefixed(actor, "actor")}, td
+
+
+register_method("first_order_critic", FirstOrderCriticConfig, FirstOrderCriticAgent)
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+def make_trainer(learners: int, case: int = 1, compile: bool = False, method=None, episodes: int = 4,
+                 chunk: int = TICKS) -> Trainer:
+    """Paper schedules (1000 episodes), paused after ``episodes``: a few hundred ticks per learner."""
+    game = GameConfig(name=f"case{case}", case=case, learners="both" if case == 3 else "pursuer",
+                      max_steps=MAX_STEPS, capture_radius=CAPTURE_RADIUS)
+    train = TrainConfig(episodes=1000, stop_after=episodes, progress=False, chunk=chunk, compile=compile,
+                        start_extent=START_EXTENT)
+    kwargs = {"method": method} if method is not None else {}
+    return Trainer(Config(game=game, train=train, eval=EvalConfig(every=2), learners=learners, **kwargs))
+
+
+def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -> tuple[Trainer, Trainer]:
+    eager = make_trainer(learners, case, False, method, episodes)
+    compiled = make_trainer(learners, case, True, method, episodes)
+    eager.train()
+    compiled.train()
+    assert not eager.engine.compiled and compiled.engine.compiled and compiled.engine.compile_seconds > 0
+    return eager, compiled
+
+
+def assert_same_training(a: Trainer, b: Trainer, atol: float) -> None:
+    assert b.total_steps() == a.total_steps() > 0
+    assert torch.equal(b.steps, a.steps) and torch.equal(b.episode, a.episode)
+    np.testing.assert_array_equal(b.lengths, a.lengths)
+    np.testing.assert_array_equal(b.capture_step, a.capture_step)
+    np.testing.assert_allclose(b.returns, a.returns, rtol=0, atol=atol)
+    np.testing.assert_allclose(b.td_abs, a.td_abs, rtol=0, atol=atol)
+    for role in a.learning:
+        state_a, state_b = a.agents[role].state(), b.agents[role].state()
+        assert set(state_a) == set(state_b)
+        for name, value in state_a.items():  # parameters, traces, schedules, keys
+            torch.testing.assert_close(state_b[name], value, rtol=0, atol=atol, msg=name)
+        for name, value in a.best_actor[role].items():  # the greedy selection saw the same controllers
+            torch.testing.assert_close(b.best_actor[role][name], value, rtol=0, atol=atol)
+        np.testing.assert_array_equal(b.best_score[role], a.best_score[role])
+
+
+# ---------------------------------------------------------------------------------------------- one engine
+def test_the_engine_imports_no_agent_and_names_no_method():
+    """The engine and the tick know the protocol only: no agent class, no method name, no type check."""
+    for name in ("engine.py", "tick.py"):
+        source = (ROOT / "fuzzytorch" / "training" / name).read_text()
+        tree = ast.parse(source)
+        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                    for alias in node.names}
+        assert imported.isdisjoint({"QLFISAgent", "DaiAgent", "QLearningAgent", "ClassicalAgent"}), name
+        # No type check decides anything: isinstance only for tensors, type() only to name one in a message.
+        calls = [node for node in ast.walk(tree) if isinstance(node, ast.Call)]
+        assert all(ast.unparse(c.args[1]) == "Tensor" for c in calls if getattr(c.func, "id", "") == "isinstance")
+        named = {id(node.value) for node in ast.walk(tree)
+                 if isinstance(node, ast.Attribute) and node.attr == "__name__"}
+        assert all(id(c) in named for c in calls if getattr(c.func, "id", "") == "type"), name
+        for method in METHODS:
+            assert f'"{method}"' not in source, (name, method)
+
+
+def test_eager_ticks_match_a_hand_driven_tick_loop():
+    """Trainer.tick (one eager tick) and the engine's eager chunks play the same ticks."""
+    by_chunks = make_trainer(2, episodes=2)
+    by_chunks.train()
+    by_ticks = make_trainer(2, episodes=2)
+    by_ticks._resume_paused()
+    while bool(by_ticks.running.any()):
+        ended, captured, bad = by_ticks.tick()
+        if bool(ended.any()):
+            by_ticks._end_episodes(ended & ~bad, captured)
+    by_ticks._evaluate_ready_rounds()
+    assert (by_chunks.lengths[:, :2] % TICKS != 0).any()  # episodes did end inside chunks
+    assert_same_training(by_ticks, by_chunks, atol=0)
+
+
+@pytest.mark.parametrize(("label", "case", "method", "learners"), [
+    ("qlfis", 1, None, 3),
+    ("qlfis, both roles learn (case 3)", 3, None, 2),
+    ("dai (torch.func gradients of a network)", 1, DaiConfig(), 2),
+    ("tabular Q(lambda)", 1, QLearningConfig(), 3),
+    ("a user's agent, no engine code", 1, FirstOrderCriticConfig(), 2),
+])
+def test_compiled_engine_matches_the_eager_one(label, case, method, learners):
+    # Learning amplifies rounding differences (two learning players and a first-order critic fastest: ~1e-7
+    # after four episodes), so those play two episodes.
+    short = case == 3 or isinstance(method, FirstOrderCriticConfig)
+    eager, compiled = trained_pair(learners, case, method, episodes=2 if short else 4)
+    assert eager.learning == compiled.learning and (case != 3 or len(compiled.learning) == 2)
+    assert_same_training(eager, compiled, atol=1e-8)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("option", ["critic_inputs=state", "tune_inputs=False", "bootstrap_on_truncation=False",
+                                    "exploration_decay=inverse_episode", "n_mfs=5"])
+def test_every_qlfis_option_compiles_and_matches_eager(option):
+    key, value = option.split("=")
+    value = {"False": False}.get(value, int(value) if value.isdigit() else value)
+    eager, compiled = trained_pair(2, method=QLFISConfig(**{key: value}))
+    assert_same_training(eager, compiled, atol=1e-8)
+
+
+def test_a_diverging_learner_is_caught_in_either_way():
+    """A non-finite TD error is reported, never applied; the learner is frozen and the others go on."""
+    eager, compiled = make_trainer(3, episodes=2), make_trainer(3, episodes=2, compile=True)
+    for trainer in (eager, compiled):
+        with torch.no_grad():
+            trainer.agents["pursuer"].critic.consequents[1, 4] = float("inf")
+        trainer.train()
+    assert compiled.frozen.tolist() == eager.frozen.tolist() == [False, True, False]
+    assert [d.as_dict() for d in compiled.divergences] == [d.as_dict() for d in eager.divergences]
+    assert_same_training(eager, compiled, atol=1e-8)
+
+
+def test_a_compiled_run_resumes_eagerly_exactly():
+    """The compiled chunks write the agents' own tensors: their state continues in the other way."""
+    reference = make_trainer(3, episodes=6)
+    reference.train()
+    first = make_trainer(3, episodes=3, compile=True)
+    first.train()
+    second = make_trainer(3, episodes=6)
+    second.load_state_dict(first.state_dict())
+    second.train()
+    assert_same_training(reference, second, atol=1e-8)
+
+
+def test_a_compiled_batch_is_its_single_learners_to_rounding():
+    """Learner k of a compiled batch plays the single compiled run with seed + k: the same episodes, the same
+    numbers to rounding (inductor's code for 3 learners and for 1 rounds differently; eagerly they are equal bit for
+    bit, tests/test_training.py)."""
+    batch = make_trainer(3, compile=True, episodes=2)
+    batch.train()
+    single = Trainer(Config(game=batch.cfg.game, train=batch.cfg.train, eval=batch.cfg.eval, learners=1, seed=2))
+    single.train()
+    np.testing.assert_array_equal(batch.capture_step[2], single.capture_step[0])
+    for name, value in single.agents["pursuer"].state().items():
+        torch.testing.assert_close(batch.agents["pursuer"].state()[name][2:], value, rtol=0, atol=1e-12, msg=name)
+
+
+# ---------------------------------------------------------------------------------------------- the compile
+def test_compile_is_decided_by_learners_times_ticks_and_logged(caplog):
+    assert should_compile(1, 5 * 150)[0] is False  # a few test episodes: eager
+    assert should_compile(1, 1000 * 600)[0] is True  # python train.py
+    assert should_compile(512, 20 * 600)[0] is True  # a short run of many learners (was eager for 10 minutes)
+    with caplog.at_level(logging.INFO, logger="fuzzytorch"):
+        short = Trainer(Config(train=TrainConfig(episodes=1000, stop_after=5)))
+        long = Trainer(Config(train=TrainConfig(episodes=1000)))
+    assert not short.engine.compiled and long.engine.compiled
+    assert "eagerly" in caplog.text and "compiling" in caplog.text
+    forced = Trainer(Config(train=TrainConfig(episodes=5, compile=True)))
+    assert forced.engine.compiled
+
+
+def test_a_failed_compile_falls_back_to_eager_with_a_warning(caplog, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("no C++ compiler here")
+
+    eager = make_trainer(2, episodes=2)
+    eager.train()
+    fallback = make_trainer(2, episodes=2, compile=True)
+    monkeypatch.setattr(engine_module.torch, "compile", lambda *a, **k: broken)
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        fallback.train()
+    assert "torch.compile failed" in caplog.text and "no C++ compiler here" in caplog.text
+    assert not fallback.engine.compiled
+    assert_same_training(eager, fallback, atol=0)
+
+
+def test_every_engine_compiles_its_own_code_object():
+    """Dynamo gives up after 8 compiled variants of one code object: engines must not share theirs."""
+    a = engine_module._own_code(make_trainer(1).engine._chunk)
+    b = engine_module._own_code(make_trainer(1).engine._chunk)
+    assert a.__code__ is not b.__code__ and a.__code__ != b.__code__
+    assert a.__name__.startswith("engine_chunk_")
+
+
+def test_the_compile_cache_keys_on_the_loop_body():
+    """while_loop graphs are cached (across processes) and a change inside the body is a different entry."""
+    import secrets
+
+    from torch._dynamo.utils import counters
+
+    def make(scale: float):
+        def f(x):
+            return torch.while_loop(lambda k, y: k < 3, lambda k, y: (k + 1, y * scale + 1.0),
+                                    (torch.zeros((), dtype=torch.int64), x))[1]
+        return f
+
+    x = torch.ones(4, dtype=torch.float64)
+    first, other = 0.5 + secrets.randbelow(10**9) * 1e-12, 0.25 + secrets.randbelow(10**9) * 1e-12  # never cached
+    hits, outputs = [], []
+    for scale in (first, first, other):
+        torch._dynamo.reset()
+        before = dict(counters["inductor"])
+        with engine_module._cacheable_while_loop():
+            outputs.append(torch.compile(make(scale), fullgraph=True)(x))
+        delta = {k: counters["inductor"][k] - before.get(k, 0) for k in ("fxgraph_cache_hit", "fxgraph_cache_bypass")}
+        assert delta["fxgraph_cache_bypass"] == 0  # while_loop graphs are cacheable
+        hits.append(delta["fxgraph_cache_hit"])
+    assert hits == [0, 1, 0]  # stored, found again, and a changed body is not taken for it
+    for scale, out in zip((first, first, other), outputs, strict=True):
+        expected = ((1.0 * scale + 1.0) * scale + 1.0) * scale + 1.0
+        torch.testing.assert_close(out, torch.full((4,), expected, dtype=torch.float64))
+
+
+def test_the_packer_round_trips_any_state_learners_last():
+    L = 3
+    tree = {"a": torch.randn(L, 2, 5, dtype=torch.float64), "b": torch.arange(L),
+            "c": torch.tensor([True, False, True]), "d": (torch.randn(L, dtype=torch.float32),)}
+    packer = Packer(tree, L)
+    packed = packer.pack(tree)
+    assert [t.shape for t in packed] == [(10, L), (2, L), (1, L)]  # float64, int64 (ints and bools), float32
+    back = packer.unpack(packed)
+    for key in ("a", "b", "c"):
+        assert back[key].dtype == tree[key].dtype and torch.equal(back[key], tree[key])
+    assert torch.equal(back["d"][0], tree["d"][0])
+    with pytest.raises(ValueError, match="learner dim first"):
+        Packer({"x": torch.zeros(2, 3)}, L)
+
+
+def test_an_engine_runs_any_tick_of_the_protocol():
+    """The engine needs a tick and nothing else: here classical players only, eager and compiled agree."""
+    trainer = make_trainer(2)
+    engine = Engine(trainer.tick_function, 2, chunk=8, compile=False)
+    result = engine.run(trainer.tick_state(), trainer.running)
+    assert result.state.steps.tolist() == [8, 8] or bool(result.ended.any())
+    assert math.isfinite(float(result.state.episode_return.sum()))
