@@ -118,11 +118,15 @@ def make_trainer(learners: int, case: int = 1, compile: bool = False, method=Non
 
 
 def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -> tuple[Trainer, Trainer]:
+    from torch._dynamo.utils import counters
+
     eager = make_trainer(learners, case, False, method, episodes)
     compiled = make_trainer(learners, case, True, method, episodes)
     eager.train()
+    graphs = counters["stats"]["unique_graphs"]
     compiled.train()
     assert not eager.engine.compiled and compiled.engine.compiled and compiled.engine.compile_seconds > 0
+    assert counters["stats"]["unique_graphs"] - graphs == 1  # compiled once: restarts and episode ends never recompile
     return eager, compiled
 
 
@@ -231,10 +235,14 @@ def test_a_compiled_batch_is_its_single_learners_to_rounding():
     """Learner k of a compiled batch plays the single compiled run with seed + k: the same episodes, the same
     numbers to rounding (inductor's code for 3 learners and for 1 rounds differently; eagerly they are equal bit for
     bit, tests/test_training.py)."""
+    from torch._dynamo.utils import counters
+
     batch = make_trainer(3, compile=True, episodes=2)
     batch.train()
     single = Trainer(Config(game=batch.cfg.game, train=batch.cfg.train, eval=batch.cfg.eval, learners=1, seed=2))
+    graphs = counters["stats"]["unique_graphs"]
     single.train()
+    assert counters["stats"]["unique_graphs"] - graphs == 1  # one learner: size-1 dims never make it compile again
     np.testing.assert_array_equal(batch.capture_step[2], single.capture_step[0])
     for name, value in single.agents["pursuer"].state().items():
         torch.testing.assert_close(batch.agents["pursuer"].state()[name][2:], value, rtol=0, atol=1e-12, msg=name)

@@ -163,12 +163,11 @@ class QLFISAgent(Agent):
 
     def u(self, state: State, obs: Tensor) -> Tensor:
         """The FLC's steering ``u = FLC(δ, δ̇)``, eq. (33), for observations ``(L, *, 4)``."""
-        return torch.func.functional_call(self.actor, sub(state, "actor"), (obs[..., :2],)).squeeze(-1)
+        return self.actor.output(obs[..., :2], sub(state, "actor")).squeeze(-1)
 
     def q(self, state: State, obs: Tensor, action: Tensor) -> Tensor:
         """The critic's ``Q(s, a)`` for observations ``(L, *, 4)`` and actions ``(L, *)``."""
-        x = self.critic_input(obs, action)
-        return torch.func.functional_call(self.critic, sub(state, "critic"), (x,)).squeeze(-1)
+        return self.critic.output(self.critic_input(obs, action), sub(state, "critic")).squeeze(-1)
 
     # ------------------------------------------------------------------ the protocol
     def begin_episode(self, state: State, mask: Tensor, episode: Tensor) -> State:

@@ -293,8 +293,10 @@ class PursuitEvasion:
         evader_start = torch.as_tensor(evader_start)
         if not evader_start.is_floating_point():
             evader_start = evader_start.to(torch.get_default_dtype())
-        x_e = evader_start[..., 0]
-        y_e = evader_start[..., 1]
+        # Own storage with standard strides: a state field is never a strided view (compiled code is specialised
+        # on strides, and a strided view of an (L, 2) start tensor would not look like the fields of later states).
+        x_e = evader_start[..., 0].clone(memory_format=torch.contiguous_format)
+        y_e = evader_start[..., 1].clone(memory_format=torch.contiguous_format)
         x_p = torch.full_like(x_e, self.pursuer_start[0])
         y_p = torch.full_like(x_e, self.pursuer_start[1])
         theta_p = torch.full_like(x_e, self.pursuer_heading)

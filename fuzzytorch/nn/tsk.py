@@ -137,6 +137,12 @@ class TSK(nn.Module):
         out = F.tsk(x, centers, sigmas, consequents, self.order)  # eqs. (10)-(14)
         return (out, F.tsk_firing(x, centers, sigmas)) if return_firing else out
 
+    def output(self, x: Tensor, params: Mapping[str, Tensor] | None = None) -> Tensor:
+        """The crisp output ``(L, *, out)`` with ``params`` (by name, as :meth:`output_and_gradients` takes them) in
+        place of the layer's own: ``forward`` for pure code, without ``torch.func.functional_call``'s swapping."""
+        check_input(x, self.learners, self.in_features, type(self).__name__)
+        return F.tsk(x, *self._parameters_for(x, params), self.order)
+
     def output_and_gradients(self, x: Tensor, params: Mapping[str, Tensor] | None = None
                              ) -> tuple[Tensor, dict[str, Tensor]]:
         """The output ``(L, *)`` of a single-output system and the closed-form ``∂y/∂φ`` of every parameter, per

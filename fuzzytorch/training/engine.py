@@ -43,8 +43,11 @@ log = logging.getLogger("fuzzytorch")
 
 # Inductor options, measured on 2 CPU cores: the C++ wrapper calls the loop body for a fraction of what the Python
 # one pays (one learner: ~40 against ~110 µs a tick); realizing shared intermediates early (instead of inlining
-# them into every consumer) roughly halves the compile time.
+# them into every consumer) roughly halves the compile time at 1024 learners.
 COMPILE_OPTIONS = {"cpp_wrapper": True, "realize_opcount_threshold": 4, "realize_reads_threshold": 2}
+# Below this many learners (a float64 SIMD vector holds 4 or 8) vectorised loops only add code: without them one
+# learner compiles in ~20 % less time and ticks ~20 % faster (22.6 against 28.5 CPU-s; 49 against 60 µs).
+VECTORIZE_FROM_LEARNERS = 8
 
 # The cost model of the automatic compile decision (seconds, measured on 2 CPU cores with torch 2.13): an eager
 # tick costs about EAGER_TICK_S plus EAGER_LEARNER_STEP_S per learner; a compile about COMPILE_S (less when cached).
@@ -191,11 +194,12 @@ class Engine:
         return TickResult(s, ended, captured, bad)
 
     # ------------------------------------------------------------------ compiled
-    def _chunk(self, running: Tensor, flags: Tensor, *packed: Tensor) -> tuple[Tensor, ...]:
-        """The compiled function: ``while_loop`` over the tick on the packed state.
+    def _chunk(self, running: Tensor, *leaves: Tensor) -> Tensor:
+        """The compiled function: ``while_loop`` over the tick on the packed state, written back into ``leaves``
+        (the flattened :class:`TickState`) in place; returns the ``(3, L)`` ended / captured / bad flags.
 
-        ``flags`` ``(3, L)`` int64 are the chunk's ended / captured / bad masks, carried apart from the state so
-        that the loop's condition reads only them.
+        The flags are carried apart from the state so that the loop's condition reads only them; packing and
+        unpacking happen inside the graph, where they cost next to nothing.
         """
         packer, chunk, tick = self._packer, self.chunk, self.tick
 
@@ -208,13 +212,21 @@ class Engine:
             return (k + 1, flags | new, *packer.pack(result.state))
 
         k = torch.zeros((), dtype=torch.int64, device=running.device)
-        return torch.while_loop(cond, body, (k, flags, *packed))[1:]
+        flags = torch.zeros(3, running.shape[0], dtype=torch.int64, device=running.device)
+        packed = packer.pack(tree_unflatten(list(leaves), packer.spec))
+        out = torch.while_loop(cond, body, (k, flags, *packed))
+        for leaf, value in zip(leaves, tree_flatten(packer.unpack(out[2:]))[0], strict=True):
+            leaf.copy_(value)
+        return out[1]
 
-    def _compile(self, args: tuple) -> tuple:
+    def _compile(self, args: tuple) -> Tensor | None:
         log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, a few seconds "
                  "when this shape is in torch's compile cache)", self.chunk, self.learners)
         start = time.perf_counter()
-        compiled = torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        options = dict(COMPILE_OPTIONS)
+        if self.learners < VECTORIZE_FROM_LEARNERS:
+            options["cpp.vec_isa_ok"] = False
+        compiled = torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=options)
         try:
             with _cacheable_while_loop():
                 out = compiled(*args)
@@ -230,16 +242,44 @@ class Engine:
 
     @torch.no_grad()
     def run(self, s: TickState, running: Tensor) -> TickResult:
-        """Up to ``chunk`` ticks of the learners in ``running``; returns the new state and the chunk's masks."""
-        if not self.compiled:
-            return self._run_eager(s, running)
-        if self._packer is None:
-            self._packer = Packer(s, self.learners)
-        flags = torch.zeros(3, self.learners, dtype=torch.int64, device=running.device)
-        args = (running, flags, *self._packer.pack(s))
-        out = self._function(*args) if self._function is not None else self._compile(args)
-        if out is None:  # the compile failed: this chunk and the rest eagerly
-            return self._run_eager(s, running)
-        flags, *packed = out
-        ended, captured, bad = (flags != 0).unbind(0)
-        return TickResult(self._packer.unpack(tuple(packed)), ended, captured, bad)
+        """Up to ``chunk`` ticks of the learners in ``running``, written into the tensors of ``s`` in place.
+
+        Returns ``s`` (updated) with the chunk's masks.
+        """
+        if self.compiled:
+            leaves, spec = tree_flatten(s)
+            if self._packer is None:
+                self._packer = Packer(s, self.learners)
+            elif spec != self._packer.spec:
+                raise ValueError("the training state changed structure between chunks (an agent's state gained or "
+                                 "lost an entry)")
+            # The compiled code is specialised on strides: a tensor with unusual ones (a view, or a size-1 dim with
+            # a stride of 2) is passed as a standard copy and written back, rather than compiled for again.
+            unusual = [(i, leaf) for i, leaf in enumerate(leaves) if leaf.stride() != _standard_strides(leaf.shape)]
+            for i, leaf in unusual:
+                leaves[i] = leaf.clone(memory_format=torch.contiguous_format)
+            args = (running, *leaves)
+            flags = self._function(*args) if self._function is not None else self._compile(args)
+            for i, leaf in unusual:
+                leaf.copy_(leaves[i])
+            if flags is not None:
+                ended, captured, bad = (flags != 0).unbind(0)
+                return TickResult(s, ended, captured, bad)
+        result = self._run_eager(s, running)  # (also after a failed compile)
+        write_into(s, result.state)
+        return TickResult(s, result.ended, result.captured, result.bad)
+
+
+def _standard_strides(shape: torch.Size) -> tuple[int, ...]:
+    strides, step = [], 1
+    for size in reversed(shape):
+        strides.append(step)
+        step *= max(size, 1)
+    return tuple(reversed(strides))
+
+
+def write_into(target: object, source: object) -> None:
+    """Copy every tensor of the pytree ``source`` into the same place of ``target`` (same structure), in place."""
+    for old, new in zip(tree_flatten(target)[0], tree_flatten(source)[0], strict=True):
+        if old is not new:
+            old.copy_(new)

@@ -23,8 +23,8 @@ from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
 from fuzzytorch.games import PursuitEvasion, capture_times, classical_policies
 from fuzzytorch.training.config import Config
-from fuzzytorch.training.engine import Engine
-from fuzzytorch.training.tick import ROLES, Tick, TickResult, TickState
+from fuzzytorch.training.engine import Engine, write_into
+from fuzzytorch.training.tick import ROLES, Tick, TickState
 
 log = logging.getLogger("fuzzytorch")
 
@@ -156,8 +156,7 @@ class Trainer:
         while bool(self.running.any()):
             start, eval_before = time.perf_counter(), self.eval_time
             compile_before = self.engine.compile_seconds
-            result = self.engine.run(self.tick_state(), self.running)
-            self._apply(result)
+            result = self.engine.run(self.tick_state(), self.running)  # updates the tensors in place
             ended, captured, bad = result.ended, result.captured, result.bad
             if bool(bad.any()):
                 self._freeze(bad)
@@ -170,17 +169,10 @@ class Trainer:
         self._evaluate_ready_rounds()
 
     def tick_state(self) -> TickState:
-        """What the engine plays from: the games, every agent's state, the counters (tensors of this trainer and
-        its agents, not copies)."""
+        """What the engine plays from and writes into: the games, every agent's state, the counters (the tensors
+        of this trainer and its agents themselves, not copies)."""
         return TickState(self.state, {role: agent.state() for role, agent in self.agents.items()}, self.steps,
                          self.episode_return, self.episode_td)
-
-    def _apply(self, result: TickResult) -> None:
-        s = result.state
-        self.state, self.steps = s.game, s.steps
-        self.episode_return, self.episode_td = s.episode_return, s.episode_td
-        for role, agent in self.agents.items():
-            agent.load_state(s.agents[role])
 
     def tick(self) -> tuple[Tensor, Tensor, Tensor]:
         """One tick of every running learner, eagerly (the engine's unit of work; for tests and inspection).
@@ -188,9 +180,10 @@ class Trainer:
         Returns bool ``(L,)`` masks: episodes that ended, ended by capture, and learners whose TD error became
         non-finite.  The caller handles them as :meth:`train` does.
         """
+        live = self.tick_state()
         with torch.no_grad():
-            result = self.tick_function(self.tick_state(), self.running)
-        self._apply(result)
+            result = self.tick_function(live, self.running)
+            write_into(live, result.state)
         return result.ended, result.captured, result.bad
 
     def _end_episodes(self, ended: Tensor, captured: Tensor) -> None:
