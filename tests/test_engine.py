@@ -167,16 +167,12 @@ def test_the_engine_imports_no_agent_and_names_no_method():
 
 
 def test_eager_ticks_match_a_hand_driven_tick_loop():
-    """Trainer.tick (one eager tick) and the engine's eager chunks play the same ticks."""
+    """Trainer.tick (one eager tick, episode ends handled) and the engine's eager chunks play the same ticks."""
     by_chunks = make_trainer(2, episodes=2)
     by_chunks.train()
     by_ticks = make_trainer(2, episodes=2)
-    by_ticks._resume_paused()
     while bool(by_ticks.running.any()):
-        ended, captured, bad = by_ticks.tick()
-        if bool(ended.any()):
-            by_ticks._end_episodes(ended & ~bad, captured)
-    by_ticks._evaluate_ready_rounds()
+        by_ticks.tick()
     assert (by_chunks.lengths[:, :2] % TICKS != 0).any()  # episodes did end inside chunks
     assert_same_training(by_ticks, by_chunks, atol=0)
 

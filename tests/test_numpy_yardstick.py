@@ -31,9 +31,7 @@ def library_after(case: int, ticks: int) -> Trainer:
                  train=TrainConfig(episodes=1000, progress=False), eval=EvalConfig(every=0))
     trainer = Trainer(cfg)
     while trainer.total_steps() < ticks:
-        ended, captured, bad = trainer.tick()
-        if bool(ended.any()):
-            trainer._end_episodes(ended & ~bad, captured)
+        trainer.tick()
     return trainer
 
 
@@ -72,5 +70,5 @@ def test_the_yardstick_selection_games_score_as_the_library():
     yardstick = NumpyQLFIS(case=1, episodes=1000, eval_every=0, max_steps=MAX_STEPS)
     yardstick.train(max_steps=TICKS)
     agent = trainer.agents["pursuer"]
-    expected = trainer._selection_scores("pursuer", agent.controller())
+    expected = trainer.selection_scores("pursuer", agent.controller())
     assert yardstick.selection_score() == pytest.approx(float(expected[0]), abs=1e-9)

@@ -154,19 +154,31 @@ class Trainer:
         Ctrl-C)."""
         self._resume_paused()
         while bool(self.running.any()):
-            start, eval_before = time.perf_counter(), self.eval_time
-            compile_before = self.engine.compile_seconds
+            self.step()
+        self._evaluate_ready_rounds()
+
+    def step(self, ticks: int | None = None) -> tuple[Tensor, Tensor, Tensor]:
+        """One iteration of :meth:`train`: a chunk of the engine (or ``ticks`` eager ticks), then the episodes
+        that ended and the learners that diverged are handled (records, evaluations, restarts).
+
+        Returns bool ``(L,)`` masks: episodes that ended, ended by capture, learners that diverged.
+        """
+        start, eval_before = time.perf_counter(), self.eval_time
+        compile_before = self.engine.compile_seconds
+        if ticks is None:
             result = self.engine.run(self.tick_state(), self.running)  # updates the tensors in place
             ended, captured, bad = result.ended, result.captured, result.bad
-            if bool(bad.any()):
-                self._freeze(bad)
-            if bool(ended.any()):
-                self._end_episodes(ended & ~bad, captured)
-            self.compile_time += self.engine.compile_seconds - compile_before
-            # evaluation and compile excluded: learning time is the time spent playing and learning
-            self.learning_time += (time.perf_counter() - start - (self.eval_time - eval_before)
-                                   - (self.engine.compile_seconds - compile_before))
-        self._evaluate_ready_rounds()
+        else:
+            ended, captured, bad = self._eager_ticks(ticks)
+        if bool(bad.any()):
+            self._freeze(bad)
+        if bool(ended.any()):
+            self._end_episodes(ended & ~bad, captured)
+        compiled = self.engine.compile_seconds - compile_before
+        self.compile_time += compiled
+        # evaluation and compile excluded: learning time is the time spent playing and learning
+        self.learning_time += time.perf_counter() - start - (self.eval_time - eval_before) - compiled
+        return ended, captured, bad
 
     def tick_state(self) -> TickState:
         """What the engine plays from and writes into: the games, every agent's state, the counters (the tensors
@@ -175,16 +187,23 @@ class Trainer:
                          self.episode_return, self.episode_td)
 
     def tick(self) -> tuple[Tensor, Tensor, Tensor]:
-        """One tick of every running learner, eagerly (the engine's unit of work; for tests and inspection).
+        """One eager tick of every running learner, episode ends handled (``step(ticks=1)``; for tests and
+        inspection)."""
+        return self.step(ticks=1)
 
-        Returns bool ``(L,)`` masks: episodes that ended, ended by capture, and learners whose TD error became
-        non-finite.  The caller handles them as :meth:`train` does.
-        """
+    def _eager_ticks(self, ticks: int) -> tuple[Tensor, Tensor, Tensor]:
         live = self.tick_state()
+        ended = torch.zeros_like(self.running)
+        captured, bad = ended.clone(), ended.clone()
         with torch.no_grad():
-            result = self.tick_function(live, self.running)
-            write_into(live, result.state)
-        return result.ended, result.captured, result.bad
+            for _ in range(ticks):
+                active = self.running & ~ended & ~bad
+                if not bool(active.any()):
+                    break
+                result = self.tick_function(live, active)
+                write_into(live, result.state)
+                ended, captured, bad = ended | result.ended, captured | result.captured, bad | result.bad
+        return ended, captured, bad
 
     def _end_episodes(self, ended: Tensor, captured: Tensor) -> None:
         """Record the finished episodes, submit evaluation snapshots, and start the next episodes."""
@@ -299,7 +318,7 @@ class Trainer:
         mask = slot["submitted"].cpu().numpy()
         record = {"episode": r * self.cfg.eval.every}
         for role in self.learning:
-            scores = self._selection_scores(role, slot["actor"][role])
+            scores = self.selection_scores(role, slot["actor"][role])
             better = mask & (scores < self.best_score[role])
             self.best_score[role] = np.where(better, scores, self.best_score[role])
             self.best_episode[role] = np.where(better, r * self.cfg.eval.every, self.best_episode[role])
@@ -312,10 +331,10 @@ class Trainer:
         for cb in self.callbacks:
             getattr(cb, "on_evaluation", lambda *a: None)(self, record)
 
-    def _selection_scores(self, role: str, actor_state: dict[str, Tensor]) -> np.ndarray:
+    def selection_scores(self, role: str, controller: dict[str, Tensor]) -> np.ndarray:
         """Mean capture time against the classical opponent on the selection starts (lower is better for the
         pursuer; the evader's score is its negative).  A game without capture counts as twice the time limit."""
-        times = self.evaluate(role_policies={role: self.agents[role].policy(actor_state)},
+        times = self.evaluate(role_policies={role: self.agents[role].policy(controller)},
                               positions=self.select_positions)
         limit = 2 * self.game.max_steps * self.game.time_step
         values = np.array([[limit if t is None else t for t in row] for row in times]).mean(1)
