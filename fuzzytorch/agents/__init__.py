@@ -13,8 +13,10 @@ from dataclasses import dataclass
 from fuzzytorch.agents.base import Agent, State, Transition, output_and_gradients, prefixed, sub
 from fuzzytorch.agents.classical import ClassicalAgent, ClassicalConfig
 from fuzzytorch.agents.dai import DaiAgent, DaiConfig
+from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 from fuzzytorch.agents.qlearning import QLearningAgent, QLearningConfig
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
+from fuzzytorch.agents.rgfacl import RGFACLAgent, RGFACLConfig
 
 
 @dataclass(frozen=True)
@@ -48,7 +50,9 @@ register_method("classical", ClassicalConfig, None)
 register_method("qlfis", QLFISConfig, QLFISAgent)
 register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
+register_method("facl", FACLConfig, FACLAgent)
+register_method("rgfacl", RGFACLConfig, RGFACLAgent)
 
-__all__ = ["METHODS", "Agent", "ClassicalAgent", "ClassicalConfig", "DaiAgent", "DaiConfig", "Method",
-           "QLFISAgent", "QLFISConfig", "QLearningAgent", "QLearningConfig", "State", "Transition", "make_agent",
-           "output_and_gradients", "prefixed", "register_method", "sub"]
+__all__ = ["METHODS", "Agent", "ClassicalAgent", "ClassicalConfig", "DaiAgent", "DaiConfig", "FACLAgent", "FACLConfig",
+           "Method", "QLFISAgent", "QLFISConfig", "QLearningAgent", "QLearningConfig", "RGFACLAgent", "RGFACLConfig",
+           "State", "Transition", "make_agent", "output_and_gradients", "prefixed", "register_method", "sub"]

@@ -99,6 +99,22 @@ def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, devic
     )
 
 
+def episode_schedules(cfg: QLFISConfig, state: State, mask: Tensor, episode: Tensor, episodes: int) -> State:
+    """``state`` with the learning rates and the exploration noise of the learners in ``mask`` (bool ``(L,)``) set
+    for their episode ``episode`` (``(L,)``, 1-based) of ``episodes``: ``critic_lr`` by eq. (38), ``actor_lr`` by
+    eq. (39), ``noise_std`` by ``cfg.exploration_decay``.  Shared by every agent whose config has these fields."""
+    progress = episode.to(state["critic_lr"].dtype) / episodes
+    eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
+    xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
+    new = dict(state)
+    new["critic_lr"] = torch.where(mask, eta, state["critic_lr"])
+    new["actor_lr"] = torch.where(mask, xi, state["actor_lr"])
+    if cfg.exploration_decay == "inverse_episode":
+        std = cfg.exploration_std / episode.to(state["noise_std"].dtype)
+        new["noise_std"] = torch.where(mask, std, state["noise_std"])
+    return new
+
+
 class QLFISAgent(Agent):
     """QLFIS for ``learners`` independent learners of one role (pursuer or evader).
 
@@ -172,16 +188,7 @@ class QLFISAgent(Agent):
 
     # ------------------------------------------------------------------ the protocol
     def begin_episode(self, state: State, mask: Tensor, episode: Tensor) -> State:
-        cfg = self.cfg
-        progress = episode.to(state["critic_lr"].dtype) / self.episodes
-        eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
-        xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
-        new = dict(state)
-        new["critic_lr"] = torch.where(mask, eta, state["critic_lr"])
-        new["actor_lr"] = torch.where(mask, xi, state["actor_lr"])
-        if cfg.exploration_decay == "inverse_episode":
-            std = cfg.exploration_std / episode.to(state["noise_std"].dtype)
-            new["noise_std"] = torch.where(mask, std, state["noise_std"])
+        new = episode_schedules(self.cfg, state, mask, episode, self.episodes)
         for name, trace in sub(state, "critic_trace").items():  # e_0 = 0 each episode, eq. (6)
             keep = mask.view(-1, *([1] * (trace.dim() - 1)))
             new[f"critic_trace.{name}"] = torch.where(keep, torch.zeros_like(trace), trace)
