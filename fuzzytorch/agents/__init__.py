@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 from fuzzytorch.agents.base import Agent, State, Transition, output_and_gradients, prefixed, sub
 from fuzzytorch.agents.classical import ClassicalAgent, ClassicalConfig
@@ -17,24 +19,30 @@ from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 from fuzzytorch.agents.qlearning import QLearningAgent, QLearningConfig
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 from fuzzytorch.agents.rgfacl import RGFACLAgent, RGFACLConfig
+from fuzzytorch.agents.sb3 import NetworkPolicyAgent, PPOConfig, SACConfig, run_sb3
 
 
 @dataclass(frozen=True)
 class Method:
     """A method: its configuration schema (a dataclass whose ``name`` field is the method's name, validated in
-    ``__post_init__``) and the agent it builds for a learning role (``None``: nothing learns)."""
+    ``__post_init__``), the agent it builds for a learning role (``None``: nothing learns) and, for a method that
+    trains outside the engine (Stable-Baselines3), its ``runner(cfg, out_dir) -> results`` in place of
+    :func:`fuzzytorch.training.run`'s trainer."""
 
     schema: type
     builder: Callable[..., Agent] | None
+    runner: Callable[[Any, Path], dict] | None = None
 
 
 METHODS: dict[str, Method] = {}
 
 
-def register_method(name: str, schema: type, builder: Callable[..., Agent] | None) -> None:
+def register_method(name: str, schema: type, builder: Callable[..., Agent] | None,
+                    runner: Callable[[Any, Path], dict] | None = None) -> None:
     """Make ``method=name`` a method: ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
-    stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``)."""
-    METHODS[name] = Method(schema, builder)
+    stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``); ``runner``, if given, trains
+    and evaluates a whole run instead of the trainer (``run(cfg, out_dir)`` hands it the validated config)."""
+    METHODS[name] = Method(schema, builder, runner)
 
 
 def make_agent(cfg, **kwargs) -> Agent:
@@ -52,7 +60,10 @@ register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
 register_method("facl", FACLConfig, FACLAgent)
 register_method("rgfacl", RGFACLConfig, RGFACLAgent)
+register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=run_sb3)
+register_method("sac", SACConfig, NetworkPolicyAgent, runner=run_sb3)
 
 __all__ = ["METHODS", "Agent", "ClassicalAgent", "ClassicalConfig", "DaiAgent", "DaiConfig", "FACLAgent", "FACLConfig",
-           "Method", "QLFISAgent", "QLFISConfig", "QLearningAgent", "QLearningConfig", "RGFACLAgent", "RGFACLConfig",
-           "State", "Transition", "make_agent", "output_and_gradients", "prefixed", "register_method", "sub"]
+           "Method", "NetworkPolicyAgent", "PPOConfig", "QLFISAgent", "QLFISConfig", "QLearningAgent",
+           "QLearningConfig", "RGFACLAgent", "RGFACLConfig", "SACConfig", "State", "Transition", "make_agent",
+           "output_and_gradients", "prefixed", "register_method", "sub"]

@@ -50,6 +50,15 @@ def default_select_positions(grid: int, extent: float) -> list[list[float]]:
     return [starts[i * grid + j] for i in picks for j in picks]
 
 
+def selection_scores(game: PursuitEvasion, times: list[list[float | None]], role: str) -> np.ndarray:
+    """Each learner's score ``(L,)`` from its capture times ``[L][S]`` against the classical opponent on the
+    selection starts: the mean capture time (lower is better for the pursuer; the evader's score is its negative),
+    a game without capture counting as twice the time limit."""
+    limit = 2 * game.max_steps * game.time_step
+    values = np.array([[limit if t is None else t for t in row] for row in times]).mean(1)
+    return values if role == "pursuer" else -values
+
+
 def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtype: torch.dtype) -> Agent:
     """The agent that plays ``role``: the method's learner if the role learns, else the classical strategy."""
     pursuer, evader = classical_policies(game)
@@ -324,9 +333,7 @@ class Trainer:
         pursuer; the evader's score is its negative).  A game without capture counts as twice the time limit."""
         times = self.evaluate(role_policies={role: self.agents[role].policy(actor_state)},
                               positions=self.select_positions)
-        limit = 2 * self.game.max_steps * self.game.time_step
-        values = np.array([[limit if t is None else t for t in row] for row in times]).mean(1)
-        return values if role == "pursuer" else -values
+        return selection_scores(self.game, times, role)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, role_policies: dict, positions: list[list[float]]) -> list[list[float | None]]:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from fuzzytorch.agents import METHODS
 from fuzzytorch.training.config import Config, config_from_dict, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, Trainer
 from fuzzytorch.training.stats import format_times
@@ -106,6 +107,9 @@ def run(cfg: Any, out_dir: str | os.PathLike) -> dict:
     Returns the content of ``results.json``.
     """
     cfg = to_config(cfg)
+    runner = METHODS[cfg.method.name].runner
+    if runner is not None:  # a method that trains outside the engine (Stable-Baselines3)
+        return runner(cfg, Path(out_dir))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1 if cfg.learners < 256 else max(1, torch.get_num_threads()))
