@@ -145,6 +145,8 @@ def run_sb3(cfg: Any, out_dir: str | Path) -> dict:
     out = Path(out_dir)
     (out / "sb3").mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # SB3's small networks on a shared CPU: measured several times faster than 2 threads
+    # The trainer keeps the books and never plays a tick: no compile (nor the log line deciding one).
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, compile=False))
     trainer = Trainer(cfg)
     L, E = trainer.L, trainer.E
     starts = learner_starts(trainer)
