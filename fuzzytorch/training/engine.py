@@ -45,9 +45,7 @@ log = logging.getLogger("fuzzytorch")
 # one pays (one learner: ~40 against ~110 µs a tick); realizing shared intermediates early (instead of inlining
 # them into every consumer) roughly halves the compile time at 1024 learners.
 COMPILE_OPTIONS = {"cpp_wrapper": True, "realize_opcount_threshold": 4, "realize_reads_threshold": 2}
-# Below this many learners (a float64 SIMD vector holds 4 or 8) vectorised loops only add code: without them one
-# learner compiles in ~20 % less time and ticks ~20 % faster (22.6 against 28.5 CPU-s; 49 against 60 µs).
-VECTORIZE_FROM_LEARNERS = 8
+
 
 # The cost model of the automatic compile decision (seconds, measured on 2 CPU cores with torch 2.13): an eager
 # tick costs about EAGER_TICK_S plus EAGER_LEARNER_STEP_S per learner; a compile about COMPILE_S (less when cached).
@@ -223,10 +221,9 @@ class Engine:
         log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, a few seconds "
                  "when this shape is in torch's compile cache)", self.chunk, self.learners)
         start = time.perf_counter()
-        options = dict(COMPILE_OPTIONS)
-        if self.learners < VECTORIZE_FROM_LEARNERS:
-            options["cpp.vec_isa_ok"] = False
-        compiled = torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=options)
+        # (Turning vectorisation off for one learner would compile and tick ~20 % faster, but inductor 2.13 then
+        # builds later vectorised graphs of the same process against the wrong headers: left on.)
+        compiled = torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
         try:
             with _cacheable_while_loop():
                 out = compiled(*args)
