@@ -42,9 +42,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from fuzzytorch import paper
 from fuzzytorch.games import capture_times, classical_policies
 from fuzzytorch.nn import TSK
-from fuzzytorch.training.run import PAPER_CAPTURE_TIMES
 from fuzzytorch.training.stats import format_times
 
 log = logging.getLogger("fuzzytorch")
@@ -58,26 +58,6 @@ METHOD_LABELS = {"classical": "classical control strategy", "qlearning": "Q(λ)-
                  "dai": "Dai et al. [19]", "qlfis": "QLFIS (proposed)"}
 EXPECTED_CASES = (1, 2, 3)
 
-PAPER_CAPTURE_TABLE = {1: "Table II", 2: "Table IV"}
-PAPER_LEARNING_TIMES = {  # seconds, one learner in MATLAB (Tables II, IV and VII)
-    1: {"qlearning": 32.0, "dai": 258.6, "qlfis": 65.2},
-    2: {"qlearning": 76.7, "dai": 323.2, "qlfis": 136.6},
-    3: {"qlearning": 62.8, "dai": 137.0, "qlfis": 110.3},
-}
-PAPER_LEARNING_TABLE = {1: "Table II", 2: "Table IV", 3: "Table VII"}
-PAPER_DECISION_TABLES: dict[tuple[int, str], tuple[str, list[list[float]]]] = {  # QLFIS, rows δ, columns δ̇
-    (1, "pursuer"): ("Table I", [[-0.5452, -0.2595, -0.0693], [-0.2459, 0.0600, 0.2299], [0.0235, 0.3019, 0.5594]]),
-    (2, "pursuer"): ("Table III", [[-1.2211, -0.4285, -0.6713], [0.0014, -0.0001, 0.0422],
-                                   [0.5187, 0.4481, 1.3302]]),
-    (3, "pursuer"): ("Table V", [[-1.2990, -0.6134, -0.4064], [-0.3726, -0.0097, 0.3147],
-                                 [0.3223, 0.5763, 0.9906]]),
-    (3, "evader"): ("Table VI", [[-1.4827, -0.4760, -0.0184], [-0.5365, -0.0373, 0.5500],
-                                 [-0.0084, 0.4747, 1.1182]]),
-}
-PAPER_MF_FIGURES = {(1, "pursuer"): "Fig. 6", (2, "pursuer"): "Fig. 7", (3, "pursuer"): "Fig. 9",
-                    (3, "evader"): "Fig. 10"}
-PAPER_PATH_FIGURES = {(2, "qlfis"): "Fig. 8", (3, "qlearning"): "Fig. 11", (3, "dai"): "Fig. 12",
-                      (3, "qlfis"): "Fig. 13"}
 CLASSICAL: Pairing = ("classical", "classical")
 PAIRING_LABELS = {("learned", "classical"): "learned P vs classical E", ("classical", "learned"):
                   "classical P vs learned E", ("learned", "learned"): "learned P vs learned E",
@@ -251,8 +231,8 @@ def table_capture_times(runs: Sequence[RunSummary], case: int) -> str:
     """
     runs = select(runs, case)
     classical = classical_times(runs, case)
-    paper = PAPER_CAPTURE_TIMES.get(case, {})
-    starts = list(classical) or list(paper.get("classical", {}))
+    ref = paper.CAPTURE_TIMES.get(case, {})
+    starts = list(classical) or list(ref.get("classical", {}))
     header = ["method", "controller", *(_start_label(s) for s in starts), "no capture", "learning time (s)"]
     rows = []
     if classical:
@@ -260,8 +240,8 @@ def table_capture_times(runs: Sequence[RunSummary], case: int) -> str:
         misses = sum(v[0] is None for v in values)
         rows.append([method_label("classical"), "ours", *(format_times(v) for v in values), f"{misses}/{len(starts)}",
                      "—"])
-    if "classical" in paper:
-        rows.append([method_label("classical"), "paper", *_paper_cells(paper["classical"], starts), "", "—"])
+    if "classical" in ref:
+        rows.append([method_label("classical"), "paper", *_paper_cells(ref["classical"], starts), "", "—"])
     for method in _methods_with_paper(runs):
         group = select(runs, method=method)
         label = method_label(method)
@@ -276,9 +256,9 @@ def table_capture_times(runs: Sequence[RunSummary], case: int) -> str:
             total = sum(len(vs) for vs in values)
             rows.append([label, f"ours, {controller}", *(format_times(v) for v in values), f"{misses}/{total}",
                          _learning_time_cell(group)])
-        if method in paper:
-            rows.append([label, "paper", *_paper_cells(paper[method], starts), "",
-                         f"{PAPER_LEARNING_TIMES[case][method]:.1f}"])
+        if method in ref:
+            rows.append([label, "paper", *_paper_cells(ref[method], starts), "",
+                         f"{paper.LEARNING_TIMES[case][method]:.1f}"])
     return _markdown_table(header, rows)
 
 
@@ -386,12 +366,12 @@ def table_learning_time(runs: Sequence[RunSummary]) -> str:
     rows = []
     cases = sorted({r.case for r in runs if r.case is not None} | set(EXPECTED_CASES))
     for case in cases:
-        paper = PAPER_LEARNING_TIMES.get(case, {})
+        times = paper.LEARNING_TIMES.get(case, {})
         methods = [m for m in methods_in(select(runs, case)) if m != "classical"]
-        for method in [m for m in METHOD_ORDER[1:] if m not in methods and m in paper] + methods:
+        for method in [m for m in METHOD_ORDER[1:] if m not in methods and m in times] + methods:
             group = select(runs, case, method)
-            reference = [f"{paper[method]:.1f}" if method in paper else "—",
-                         PAPER_LEARNING_TABLE.get(case, "—") if method in paper else "—"]
+            reference = [f"{times[method]:.1f}" if method in times else "—",
+                         paper.LEARNING_TABLE.get(case, "—") if method in times else "—"]
             if not group:
                 rows.append([f"case {case}", method_label(method), "0", "—", "—", "not in this sweep", "—", "—", "—",
                              *reference])
@@ -817,11 +797,11 @@ class _Report:
                  "one (kept by periodic greedy evaluation on training starts); `k/n ✗`: games without capture."]
         for case in (1, 2):
             if not select(self.runs, case):
-                parts.append(f"### Case {case} ({PAPER_CAPTURE_TABLE[case]})\n\n_No case-{case} runs in this sweep._")
+                parts.append(f"### Case {case} ({paper.CAPTURE_TABLE[case]})\n\n_No case-{case} runs in this sweep._")
                 continue
             note = ("\n\nCase 2 follows eqs. (42)–(46) as printed, which do not give the paper's classical row; "
                     "compare learned rows with our classical row." if case == 2 else "")
-            parts.append(f"### Case {case} ({PAPER_CAPTURE_TABLE[case]})\n\n"
+            parts.append(f"### Case {case} ({paper.CAPTURE_TABLE[case]})\n\n"
                          f"{table_capture_times(self.runs, case)}{note}")
         return "\n\n".join(parts)
 
@@ -864,13 +844,13 @@ class _Report:
             if actor is None:
                 continue
             found = True
-            paper_name, paper = PAPER_DECISION_TABLES.get((case, role), (None, None))
+            paper_name, reference = paper.DECISION_TABLES.get((case, role), (None, None))
             if method != "qlfis":
-                paper_name, paper = None, None
+                paper_name, reference = None, None
             heading = f"### Case {case}, {method_label(method)}, {role}" + (f" ({paper_name})" if paper_name else "")
             final_actor = fuzzy_actor(final, role) if final is not None else None
             parts.append(f"{heading}\n\nMedian learner: learner {ref.index} of run `{self._where(ref.run)}`.\n\n"
-                         f"{table_decision(actor, final_actor, ref.index, paper)}")
+                         f"{table_decision(actor, final_actor, ref.index, reference)}")
         if not found:
             parts.append("_No fuzzy controllers with checkpoints in this sweep._")
         return "\n\n".join(parts)
@@ -884,7 +864,7 @@ class _Report:
             if actor is None:
                 continue
             found = True
-            figure = PAPER_MF_FIGURES.get((case, role)) if method == "qlfis" else None
+            figure = paper.MF_FIGURES.get((case, role)) if method == "qlfis" else None
             caption = (f"Case {case}, {method_label(method)}, {role}: input sets of the median learner "
                        f"(learner {ref.index}), initial (dashed), best controller (solid), final controller (dotted, "
                        "where it differs from the best)" + (f"; the paper's {figure}" if figure else ""))
@@ -921,7 +901,7 @@ class _Report:
                 steps = game_steps(times, game.max_steps, game.time_step)[ref.index]
                 c_steps = game_steps(c_times, game.max_steps, game.time_step)
                 learned = type(paths)(paths.pursuer[ref.index], paths.evader[ref.index])
-                figure = PAPER_PATH_FIGURES.get((case, method))
+                figure = paper.PATH_FIGURES.get((case, method))
                 caption = (f"Case {case}, {method_label(method)}: {PAIRING_LABELS[pairing]} (solid, learner "
                            f"{ref.index}) and the classical pair (dotted)")
                 caption += f"; the paper's {figure}" if figure else ""

@@ -9,6 +9,7 @@ import torch
 import fuzzytorch.games.core
 import fuzzytorch.games.evaluation
 import fuzzytorch.games.strategies
+from fuzzytorch import paper
 from fuzzytorch.games import (
     BatchedGame,
     ClassicalEvader,
@@ -23,8 +24,8 @@ from fuzzytorch.games import (
     wrap_angle,
 )
 
-TABLE_II_STARTS = [(-6.0, 7.0), (-7.0, -7.0), (2.0, 4.0), (3.0, -8.0)]
-TABLE_IV_STARTS = [(-7.0, 5.0), (-4.0, -6.0), (3.0, 5.0), (5.0, -4.0)]
+TABLE_II_STARTS = paper.EVALUATION_STARTS[1]
+TABLE_IV_STARTS = paper.EVALUATION_STARTS[2]
 
 
 def classical_times(game: PursuitEvasion, starts, **kwargs):

@@ -11,7 +11,7 @@ import pytest
 import torch
 from conftest import compose
 
-from fuzzytorch import report
+from fuzzytorch import paper, report
 from fuzzytorch.report import (
     RunSummary,
     learner_ranking,
@@ -93,9 +93,12 @@ def test_capture_time_cells_come_from_results_json(sweep, written):
     classical = results(sweep, 1)["evaluation"]
     assert row(table_ii, "classical control strategy", "ours")[2:6] == [f"{r['capture_time_s'][0]:.1f}"
                                                                          for r in classical]
-    assert row(table_ii, "classical control strategy", "paper")[2:6] == ["9.6", "10.4", "4.5", "8.5"]
-    assert row(table_ii, "QLFIS (proposed)", "paper")[2:] == ["10.0", "10.7", "4.6", "8.8", "", "65.2"]
-    assert row(table_ii, "Dai et al. [19]", "paper")[-1] == "258.6"
+    table = paper.CAPTURE_TIMES[1]
+    expected = [f"{v:.1f}" for v in table["classical"].values()]
+    assert row(table_ii, "classical control strategy", "paper")[2:6] == expected == ["9.6", "10.4", "4.5", "8.5"]
+    assert row(table_ii, "QLFIS (proposed)", "paper")[2:] == [*(f"{v:.1f}" for v in table["qlfis"].values()), "",
+                                                              f"{paper.LEARNING_TIMES[1]['qlfis']:.1f}"]
+    assert row(table_ii, "Dai et al. [19]", "paper")[-1] == f"{paper.LEARNING_TIMES[1]['dai']:.1f}" == "258.6"
     qlfis = results(sweep, 0)
     final = [r["capture_time_s"] for r in qlfis["evaluation"]
              if r["pursuer"] == "learned" and r["controller"] == "final"]
@@ -120,7 +123,7 @@ def test_capture_time_cells_come_from_results_json(sweep, written):
     assert cells[5:7] == [f"{case3['learning_time_s']:.1f}", f"{case3['learning_time_s'] / 2:.2f}"]
     evaluations = torch.load(sweep / "2" / "last.pt", weights_only=True)["trainer"]["time"]["eval"]
     assert cells[7] == f"{evaluations:.1f}"
-    assert cells[9:] == ["110.3", "Table VII"]
+    assert cells[9:] == [f"{paper.LEARNING_TIMES[3]['qlfis']:.1f}", "Table VII"]
     assert row(table_vii, "case 2", "QLFIS (proposed)")[5] == "not in this sweep"
 
 
@@ -135,7 +138,7 @@ def test_decision_table_is_the_median_learners_best_controller(sweep, written):
     ours = np.array([[float(c) for c in r[1:7]] for r in rows])
     np.testing.assert_allclose(ours[:, :3], best.numpy(), atol=5e-5)
     np.testing.assert_allclose(ours[:, 3:], final.numpy(), atol=5e-5)
-    assert rows[0][7:] == ["-0.5452", "-0.2595", "-0.0693"]  # the paper's Table I
+    assert rows[0][7:] == [f"{v:.4f}" for v in paper.DECISION_TABLES[1, "pursuer"][1][0]]  # the paper's Table I
 
 
 def _run(times: dict[tuple[str, str], list[list[float | None]]], classical: list[float | None],

@@ -9,10 +9,11 @@ import pytest
 import torch
 from conftest import compose, read_results, run_train_py
 
+from fuzzytorch import paper
 from fuzzytorch.training import Trainer, run, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, training_starts
 
-TABLE_II = {(-6.0, 7.0): 9.6, (-7.0, -7.0): 10.4, (2.0, 4.0): 4.5, (3.0, -8.0): 8.5}
+TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
 RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
                "evaluation", "diverged"}
 ROW_KEYS = {"evader_start", "pursuer", "evader", "controller", "capture_time_s"}
@@ -186,7 +187,7 @@ def test_training_starts_are_64_and_exclude_the_evaluation_starts():
     starts = training_starts(8, 10.0)
     assert len(starts) == 64 and len({tuple(s) for s in starts}) == 64
     assert min(math.hypot(*s) for s in starts) == pytest.approx(math.hypot(1.25, 1.25))
-    evaluation = set(TABLE_II) | {(-7.0, 5.0), (-4.0, -6.0), (3.0, 5.0), (5.0, -4.0)}
+    evaluation = {start for starts in paper.EVALUATION_STARTS.values() for start in starts}
     assert not evaluation & {tuple(s) for s in starts}
 
 
@@ -233,4 +234,4 @@ def test_sweeps_run_unchanged_with_the_local_launchers(tmp_path, launcher):
     for job in ("0", "1"):
         results = read_results(sweep / job)
         assert results["seed"] == int(job)
-        assert [r["capture_time_s"][0] for r in results["evaluation"]] == [9.6, 10.4, 4.5, 8.5]
+        assert [r["capture_time_s"][0] for r in results["evaluation"]] == list(TABLE_II.values())

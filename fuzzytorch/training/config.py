@@ -14,16 +14,10 @@ from typing import Any
 
 from omegaconf import MISSING
 
+from fuzzytorch import paper
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
-
-# The paper's evaluation starts (Table II for cases 1 and 3, Table IV for case 2).
-PAPER_POSITIONS = {
-    1: [[-6.0, 7.0], [-7.0, -7.0], [2.0, 4.0], [3.0, -8.0]],
-    2: [[-7.0, 5.0], [-4.0, -6.0], [3.0, 5.0], [5.0, -4.0]],
-    3: [[-6.0, 7.0], [-7.0, -7.0], [2.0, 4.0], [3.0, -8.0]],
-}
 
 
 @dataclass
@@ -157,7 +151,10 @@ class Config:
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
 
     def evaluation_positions(self) -> list[list[float]]:
-        return self.eval.positions if self.eval.positions is not None else PAPER_POSITIONS[self.game.case]
+        """The reported evaluation starts: ``eval.positions``, or the paper's four for the case (Tables II, IV)."""
+        if self.eval.positions is not None:
+            return self.eval.positions
+        return [list(start) for start in paper.EVALUATION_STARTS[self.game.case]]
 
 
 def register_configs() -> None:

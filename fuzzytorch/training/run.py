@@ -18,28 +18,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from fuzzytorch import paper
 from fuzzytorch.training.config import Config, config_from_dict, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, Trainer
 from fuzzytorch.training.stats import format_times
 from fuzzytorch.training.tensorboard import TensorBoardLogger
 
 log = logging.getLogger("fuzzytorch")
-
-# The paper's capture times (s) by method and evader start: Table II (case 1) and Table IV (case 2).
-PAPER_CLASSICAL = {
-    1: {(-6.0, 7.0): 9.6, (-7.0, -7.0): 10.4, (2.0, 4.0): 4.5, (3.0, -8.0): 8.5},
-    2: {(-7.0, 5.0): 10.3, (-4.0, -6.0): 9.1, (3.0, 5.0): 7.3, (5.0, -4.0): 8.0},
-}
-PAPER_CAPTURE_TIMES: dict[int, dict[str, dict[tuple[float, float], float]]] = {
-    case: {method: dict(zip(PAPER_CLASSICAL[case], values, strict=True)) for method, values in rows.items()}
-    for case, rows in {
-        1: {"classical": (9.6, 10.4, 4.5, 8.5), "qlearning": (12.6, 15.6, 8.5, 11.9), "dai": (10.9, 12.9, 4.7, 9.1),
-            "qlfis": (10.0, 10.7, 4.6, 8.8)},
-        2: {"classical": (10.3, 9.1, 7.3, 8.0), "qlearning": (15.6, 14.3, 12.4, 12.9), "dai": (12.4, 11.3, 9.1, 9.8),
-            "qlfis": (10.6, 9.3, 7.4, 8.1)},
-    }.items()
-}
-
 
 def save_checkpoint(path: Path, payload: dict) -> None:
     """Write atomically: an interrupted write never leaves a broken checkpoint behind."""
@@ -244,11 +229,11 @@ def summary_table(results: dict, cfg: Config) -> str:
     header = ["evader start", "classical"]
     for p, e in pairings:
         header += [f"{p} P vs {e} E ({c})" for c in ("final", "best")]
-    paper = PAPER_CAPTURE_TIMES.get(cfg.game.case, {}).get(cfg.method.name)
-    if paper and cfg.method.name != "classical":
+    reference = paper.CAPTURE_TIMES.get(cfg.game.case, {}).get(cfg.method.name)
+    if reference and cfg.method.name != "classical":
         header.append(f"paper {cfg.method.name}")
     else:
-        paper = None
+        reference = None
     lines = [" | ".join(header), " | ".join("---" for _ in header)]
     for start in starts:
         def cell(p: str, e: str, c: str, start: tuple = start) -> str:
@@ -259,8 +244,8 @@ def summary_table(results: dict, cfg: Config) -> str:
         line = [f"({start[0]:g}, {start[1]:g})", cell("classical", "classical", "final")]
         for p, e in pairings:
             line += [cell(p, e, "final"), cell(p, e, "best")]
-        if paper:
-            line.append(f"{paper[start]:.1f}" if start in paper else "-")
+        if reference:
+            line.append(f"{reference[start]:.1f}" if start in reference else "-")
         lines.append(" | ".join(line))
     title = (f"{results['game']} / {results['method']}: capture time (s), median [min–max] over "
              f"{results['learners']} learner(s); learning time {results['learning_time_s']:.1f} s, "
