@@ -1,0 +1,80 @@
+"""Tables and figures of a sweep: the paper's Tables I–VII and Figs. 6–13, ours beside the paper's.
+
+``python -m fuzzytorch.report <sweep dir> [--out DIR]`` reads every ``results.json`` under the sweep directory (a
+Hydra multirun such as ``multirun/<date>/<time>/``, or any tree of run directories), with the runs' checkpoints
+(``last.pt``, ``best.pt``) and TensorBoard logs, and writes ``report.md`` and its PNG figures (by default into
+``<sweep dir>/report``).  What the sweep lacks (a case, a method, a checkpoint) is listed, never fatal.
+
+Runs of the same game and method (e.g. several seeds) are pooled: their learners are counted together.
+
+The package, by concern: :mod:`~fuzzytorch.report.runs` reads the runs and their checkpoints,
+:mod:`~fuzzytorch.report.statistics` computes over learners, :mod:`~fuzzytorch.report.tables` and
+:mod:`~fuzzytorch.report.figures` draw, :mod:`~fuzzytorch.report.document` puts the report together.
+
+Definitions (also written at the end of the report):
+
+- **Median over learners** counts a game without capture as slower than any capture, so a cell reads "no capture"
+  when at least half the learners failed; the ``[min–max]`` range is over the learners that captured, and the
+  number of failures is given beside it.
+- **Median learner** (decision tables, membership functions, paths): the learners of a role are ranked by their
+  best controller against the classical opponent over the evaluation starts — for the pursuer, fewest games
+  without capture first, then the lowest mean capture time; for the evader the reverse — and the median learner
+  is the one at position ⌊(n − 1) / 2⌋ of that ranking (the lower median).  Diverged learners are left out.
+  Where both players learn (case 3), figures of a whole game use the pursuer's median learner.
+- **Within 5 % of classical**: a learned pursuer counts if its capture time is ≤ 1.05 × the classical one at every
+  evaluation start; a learned evader counts if the classical pursuer needs ≥ 0.95 × the classical time (or never
+  catches it) at every start.  Starts where the classical pair itself ends without capture impose no condition.
+- **Path distance** (case 3): for one car, the mean over the time steps t = 0, T, …, N·T of the Euclidean distance
+  between its position in the learned game and its position in the classical game from the same start, where N is
+  the length of the longer of the two games and a game that ended holds its final position.
+"""
+
+from fuzzytorch.report.cli import main
+from fuzzytorch.report.document import write_report
+from fuzzytorch.report.figures import figure_learning_curves, figure_memberships, figure_paths
+from fuzzytorch.report.runs import (
+    Checkpoints,
+    RunSummary,
+    classical_times,
+    collect,
+    fuzzy_actor,
+    initial_actor,
+    load_payload,
+    method_label,
+    methods_in,
+    missing_pieces,
+    pooled,
+    select,
+)
+from fuzzytorch.report.statistics import (
+    Curves,
+    LearnerRef,
+    curve_bands,
+    evaluation_seconds,
+    game_steps,
+    learner_ranking,
+    learning_curves,
+    mean_path_distance,
+    median_learner,
+    path_distances,
+    play,
+    pool_curves,
+    share_within_classical,
+    smooth_records,
+)
+from fuzzytorch.report.tables import (
+    table_capture_times,
+    table_case3_capture_times,
+    table_decision,
+    table_learning_time,
+    table_path_distances,
+    table_within_classical,
+)
+
+__all__ = ["Checkpoints", "Curves", "LearnerRef", "RunSummary", "classical_times", "collect", "curve_bands",
+           "evaluation_seconds", "figure_learning_curves", "figure_memberships", "figure_paths", "fuzzy_actor",
+           "game_steps", "initial_actor", "learner_ranking", "learning_curves", "load_payload", "main",
+           "mean_path_distance", "median_learner", "method_label", "methods_in", "missing_pieces", "path_distances",
+           "play", "pool_curves", "pooled", "select", "share_within_classical", "smooth_records",
+           "table_capture_times", "table_case3_capture_times", "table_decision", "table_learning_time",
+           "table_path_distances", "table_within_classical", "write_report"]
