@@ -22,11 +22,29 @@ from torch import Tensor
 
 _MASK32 = 0xFFFFFFFF
 
-# Streams: fixed ids so that adding a new kind of draw never changes the existing ones.
-EXPLORATION = 1
-EVADER_START = 3
-EPSILON_GREEDY = 4
-RANDOM_ACTION = 5
+# Streams: fixed ids so that adding a new kind of draw never changes the existing ones.  Each kind of draw a role
+# makes has one id for the pursuer (below) and that id + EVADER_OFFSET for the evader, so the two learning players
+# of case 3 never draw from one stream; `role_stream` and `stream_for` compute them.
+EXPLORATION = 1  # an agent's exploration noise (QLFIS, Dai et al.); the `stream` an agent is given
+EVADER_START = 3  # the trainer: each episode's evader start, among the training starts (no role)
+EPSILON_GREEDY = 4  # Q(λ)-learning: whether to explore (eq. (41))
+RANDOM_ACTION = 5  # Q(λ)-learning: which random action
+CRITIC_INIT = 11  # Dai et al.: the critic network's initial weights
+EVADER_OFFSET = 100  # the evader's id of a kind of draw is the pursuer's + 100
+SECOND_UNIFORM_OFFSET = 1000  # normal(): Box–Muller's second uniform comes from stream + 1000
+
+
+def role_stream(role: str, kind: int = EXPLORATION) -> int:
+    """The stream of draws of ``kind`` (a pursuer's id above) made for ``role`` ("pursuer" or "evader")."""
+    if role not in ("pursuer", "evader"):
+        raise ValueError(f"role must be 'pursuer' or 'evader', got {role!r}")
+    return kind + (EVADER_OFFSET if role == "evader" else 0)
+
+
+def stream_for(exploration: int, kind: int) -> int:
+    """The stream of ``kind`` for the role whose exploration stream is ``exploration`` (the ``stream`` an agent is
+    built with): ``stream_for(role_stream(role), kind) == role_stream(role, kind)``."""
+    return exploration + kind - EXPLORATION
 
 
 def _mul32(x: Tensor, constant: int) -> Tensor:
@@ -81,10 +99,11 @@ def uniform(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = tor
 
 
 def normal(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
-    """Standard normal numbers by Box–Muller on two uniforms drawn from streams ``stream`` and ``stream + 1000``."""
+    """Standard normal numbers by Box–Muller on two uniforms drawn from streams ``stream`` and
+    ``stream + SECOND_UNIFORM_OFFSET``."""
     mixed = _mix(keys, counter)  # shared by both uniforms
     u1 = _to_uniform(_with_stream(mixed, stream), dtype)
-    u2 = _to_uniform(_with_stream(mixed, stream + 1000), dtype)
+    u2 = _to_uniform(_with_stream(mixed, stream + SECOND_UNIFORM_OFFSET), dtype)
     return torch.sqrt(-2.0 * torch.log(u1)) * torch.cos((2.0 * math.pi) * u2)
 
 

@@ -155,7 +155,7 @@ def test_epsilon_greedy_draws_are_a_function_of_keys_and_steps():
     batch = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5)
     single = QLearningAgent(QLearningConfig(epsilon=1.0), 1, rng.learner_keys(5, 1), max_steer=0.5, episodes=5)
     evader = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5,
-                            stream=rng.EXPLORATION + 100)
+                            stream=rng.role_stream("evader"))
     for agent in (batch, single, evader):
         start(agent, 3)
     a_batch, a_single, a_evader = [], [], []

@@ -19,10 +19,6 @@ from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents.base import State, output_and_gradients, sub
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 
-# The critic's initial weights come from this stream, offset from the role's exploration stream (so the two
-# roles of case 3 differ); counter = the weight's index.
-_INIT_STREAM = 10
-
 FEATURES = ("delta", "delta_dot", "u", "sin_delta", "cos_delta", "delta_u", "delta_dot_u")
 
 
@@ -101,7 +97,7 @@ class QNetwork(nn.Module):
 
     Examples::
 
-        >>> net = QNetwork(7, 21, learners=3, keys=rng.learner_keys(0, 3), stream=11)
+        >>> net = QNetwork(7, 21, learners=3, keys=rng.learner_keys(0, 3), stream=rng.CRITIC_INIT)
         >>> net(torch.zeros(3, 5, 7, dtype=torch.float64)).shape
         torch.Size([3, 5])
     """
@@ -155,13 +151,14 @@ class DaiAgent(QLFISAgent):
     """QLFIS with the 7-21-1 network critic of Dai et al. (2005); the protocol and the actor are QLFIS's.
 
     Args: as :class:`~fuzzytorch.agents.qlfis.QLFISAgent` (``cfg`` a :class:`DaiConfig`); the critic's initial
-    weights come from ``keys`` on stream ``stream + 10``.
+    weights come from ``keys`` on the role's :data:`fuzzytorch.rng.CRITIC_INIT` stream
+    (``rng.stream_for(stream, rng.CRITIC_INIT)``), counter = the weight's index.
     """
 
     def __init__(self, cfg: DaiConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
                  stream: int = rng.EXPLORATION) -> None:
-        self._critic_keys, self._critic_stream = keys, stream + _INIT_STREAM
+        self._critic_keys, self._critic_stream = keys, rng.stream_for(stream, rng.CRITIC_INIT)
         super().__init__(cfg, learners, keys, max_steer, episodes, dtype, device, stream)
 
     def _build_critic(self, cfg: DaiConfig, learners: int, max_steer: float, dtype: torch.dtype,

@@ -24,11 +24,6 @@ from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents.base import Agent, State, Transition
 
-# Streams, as offsets from the role's exploration stream so the pursuer and the evader of case 3 draw apart
-# (for the pursuer they are rng.EPSILON_GREEDY and rng.RANDOM_ACTION).
-_EPSILON_STREAM = rng.EPSILON_GREEDY - rng.EXPLORATION
-_ACTION_STREAM = rng.RANDOM_ACTION - rng.EXPLORATION
-
 
 @dataclass
 class QLearningConfig:
@@ -118,7 +113,9 @@ class QLearningAgent(Agent):
         keys: per-learner random keys ``(L,)`` (:func:`fuzzytorch.rng.learner_keys`).
         max_steer: the role's steering limit u_max (the actions span ``[−u_max, u_max]``).
         episodes: the number of episodes (unused: α and ε depend on the episode only, eqs. (40)–(41)).
-        stream: the role's exploration stream; ε draws use ``stream + 3``, random actions ``stream + 4``.
+        stream: the role's exploration stream (:func:`fuzzytorch.rng.role_stream`); ε draws use the role's
+            :data:`~fuzzytorch.rng.EPSILON_GREEDY` stream, random actions its :data:`~fuzzytorch.rng.RANDOM_ACTION`
+            stream (:func:`fuzzytorch.rng.stream_for`).
 
     Shape:
         - ``q``, ``eligibility``: ``(L, delta_bins, delta_dot_bins, actions)``.
@@ -144,6 +141,8 @@ class QLearningAgent(Agent):
         self.cfg = cfg
         self.episodes = episodes
         self.stream = stream
+        self.epsilon_stream = rng.stream_for(stream, rng.EPSILON_GREEDY)
+        self.action_stream = rng.stream_for(stream, rng.RANDOM_ACTION)
         shape = (learners, cfg.delta_bins, cfg.delta_dot_bins, cfg.actions)
         self.register_buffer("q", torch.full(shape, cfg.initial_q, dtype=dtype, device=device))
         self.register_buffer("eligibility", torch.zeros(shape, dtype=dtype, device=device))
@@ -200,8 +199,8 @@ class QLearningAgent(Agent):
     def act(self, state: State, obs: Tensor, steps: Tensor) -> Tensor:
         keys = state["keys"]
         greedy = self._greedy(self._rows(state["q"], obs))
-        explore = rng.uniform(keys, self.stream + _EPSILON_STREAM, steps, obs.dtype) < state["epsilon"]  # ε-greedy
-        random = rng.randint(keys, self.stream + _ACTION_STREAM, steps, self.cfg.actions)
+        explore = rng.uniform(keys, self.epsilon_stream, steps, obs.dtype) < state["epsilon"]  # ε-greedy, eq. (41)
+        random = rng.randint(keys, self.action_stream, steps, self.cfg.actions)
         return self.steering[torch.where(explore, random, greedy)]
 
     def learn(self, state: State, t: Transition) -> tuple[State, Tensor]:

@@ -57,9 +57,8 @@ def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtyp
     if cfg.method.name == "classical" or role not in cfg.game.learning_roles:
         return classical
     max_steer = game.pursuer_max_steer if role == "pursuer" else game.evader_max_steer
-    stream = rng.EXPLORATION if role == "pursuer" else rng.EXPLORATION + 100
     return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=max_steer,
-                      episodes=cfg.train.episodes, dtype=dtype, device=cfg.device, stream=stream)
+                      episodes=cfg.train.episodes, dtype=dtype, device=cfg.device, stream=rng.role_stream(role))
 
 
 @dataclass
