@@ -14,8 +14,8 @@ from fuzzytorch.training import Trainer, run, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, training_starts
 
 TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
-               "evaluation", "diverged"}
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
+               "compile_time_s", "steps", "evaluation", "diverged"}
 ROW_KEYS = {"evader_start", "pursuer", "evader", "controller", "capture_time_s"}
 
 
@@ -27,6 +27,7 @@ def test_train_py_end_to_end(tmp_path):
     assert set(results) == RESULT_KEYS
     assert (results["game"], results["method"], results["seed"], results["learners"], results["episodes"]) == (
         "case1", "qlfis", 0, 2, 5)
+    assert (results["status"], results["completed_episodes"]) == ("finished", 5)
     assert results["steps"] > 0 and results["learning_time_s"] > 0 and results["diverged"] == []
     rows = results["evaluation"]
     assert all(set(r) == ROW_KEYS for r in rows)
@@ -181,6 +182,9 @@ def test_absurd_learning_rate_diverges_with_finite_checkpoints(tmp_path, small_o
             if name.startswith(("actor.", "critic.")):
                 assert torch.isfinite(value.double()).all(), name
         assert {d["learner"] for d in state["divergences"]} == {0, 1}
+    results = read_results(tmp_path)  # written, and it says so
+    assert (results["status"], results["completed_episodes"]) == ("diverged", 0)
+    assert all(v is None for r in results["evaluation"] if r["pursuer"] == "learned" for v in r["capture_time_s"])
 
 
 def test_training_starts_are_64_and_exclude_the_evaluation_starts():

@@ -111,7 +111,7 @@ class QLFISAgent(Agent):
         learners: number of learners ``L``.
         keys: per-learner random keys ``(L,)`` (:func:`fuzzytorch.rng.learner_keys`).
         max_steer: the role's steering limit (the critic's action sets span it).
-        episodes: the number of episodes, the "Max. Episodes" of eqs. (38)–(39).
+        episodes: the "Max. Episodes" of eqs. (38)–(39); from that episode on, η and ξ keep their end values.
         stream: the random stream of the exploration noise (differs per role).
     """
 
@@ -173,7 +173,7 @@ class QLFISAgent(Agent):
     # ------------------------------------------------------------------ the protocol
     def begin_episode(self, state: State, mask: Tensor, episode: Tensor) -> State:
         cfg = self.cfg
-        progress = episode.to(state["critic_lr"].dtype) / self.episodes
+        progress = (episode.to(state["critic_lr"].dtype) / self.episodes).clamp(max=1.0)
         eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
         xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
         new = dict(state)

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from fuzzytorch.nn import TSK
+from fuzzytorch.training.checkpoint import CheckpointError, read_checkpoint
 
 log = logging.getLogger("fuzzytorch")
 
@@ -108,17 +107,20 @@ def _start(row: dict) -> Start:
 
 
 def load_payload(path: Path) -> dict | None:
-    """A checkpoint's raw content (config, trainer state), read once per file version; None if unreadable."""
+    """A checkpoint's content (config, trainer state), read safely (:func:`~fuzzytorch.training.read_checkpoint`)
+    once per file version; None if it is missing or not a checkpoint (logged: the caller says what is missing)."""
     try:
         return _load_payload(str(path), path.stat().st_mtime_ns)
-    except Exception as error:  # a missing, truncated or foreign file: the caller says what is missing
+    except OSError as error:
         log.warning("%s: unreadable checkpoint (%s)", path, error)
-        return None
+    except CheckpointError as error:
+        log.warning("%s", error)
+    return None
 
 
 @functools.lru_cache(maxsize=32)
 def _load_payload(path: str, mtime_ns: int) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=True)
+    return read_checkpoint(path)
 
 
 def _case_from(game: str, run_dir: Path) -> int | None:
@@ -221,6 +223,9 @@ class Checkpoints:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 return load_trainer(path)
+        except CheckpointError as error:  # missing, damaged, crafted, or of another version: it says which
+            self.problems.append(str(error))
+            return None
         except Exception as error:  # e.g. a method this checkout does not know
             self.problems.append(f"{path}: not loadable here ({type(error).__name__}: {error})")
             return None

@@ -63,6 +63,9 @@ class TrainConfig:
 
     episodes: int = 1000
     stop_after: int | None = None  # pause every learner after this many episodes (checkpoint; resume later)
+    # The "Max. Episodes" of eqs. (38)-(39): the learning rates reach their end values after this many episodes and
+    # keep them (null: `episodes`).  A resumed run whose budget grows keeps its checkpoint's (training/checkpoint.py)
+    schedule_episodes: int | None = None
     start_grid: int = 8
     start_extent: float = 10.0
     checkpoint_every: int = 100  # episodes (of the slowest learner) between checkpoints
@@ -77,6 +80,8 @@ class TrainConfig:
         check_range("train", "episodes", self.episodes, 1, None)
         if self.stop_after is not None:
             check_range("train", "stop_after", self.stop_after, 1, self.episodes)
+        if self.schedule_episodes is not None:
+            check_range("train", "schedule_episodes", self.schedule_episodes, 1, None)
         check_range("train", "start_grid", self.start_grid, 1, 64)
         check_range("train", "start_extent", self.start_extent, 0, None, low_open=True)
         check_range("train", "checkpoint_every", self.checkpoint_every, 1, None)
@@ -113,12 +118,19 @@ class EvalConfig:
 
 @dataclass
 class LogConfig:
+    """Logging: TensorBoard's per-learner curves and histograms, and the progress lines."""
+
     per_learner_max: int = 8  # per-learner TensorBoard curves when learners <= this
     histograms_every: int = 100  # episodes between histograms of the fuzzy parameters
+    # When stderr is not a terminal, a progress line every this many episodes instead of the bar (null: about 20
+    # lines a run)
+    progress_every: int | None = None
 
     def __post_init__(self) -> None:
         check_range("log", "per_learner_max", self.per_learner_max, 0, None)
         check_range("log", "histograms_every", self.histograms_every, 1, None)
+        if self.progress_every is not None:
+            check_range("log", "progress_every", self.progress_every, 1, None)
 
 
 @dataclass
@@ -166,6 +178,25 @@ def register_configs() -> None:
     cs.store(group="game", name="base_game", node=GameConfig)
     for name, method in METHODS.items():
         cs.store(group="method", name=f"base_{name}", node=method.schema)
+
+
+def command_line_overrides(cfg: Any) -> dict[str, Any]:
+    """The settings this Hydra job's command line gave, as ``{dotted key: value}`` (values as composed, so typed),
+    config groups as ``{"game": "case2"}``: what :func:`~fuzzytorch.training.checkpoint.resume_config` puts on
+    top of a checkpoint's configuration."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    out: dict[str, Any] = {}
+    for override in HydraConfig.get().overrides.task:
+        key, _, value = override.partition("=")
+        key = key.lstrip("+~")
+        if key in ("game", "method"):
+            out[key] = value
+        else:
+            node = OmegaConf.select(cfg, key)
+            out[key] = OmegaConf.to_container(node) if OmegaConf.is_config(node) else node
+    return out
 
 
 def to_config(cfg: Any) -> Config:

@@ -33,6 +33,11 @@ class AllLearnersDiverged(RuntimeError):
     """Every learner's parameters or TD error became non-finite: nothing is left to train."""
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped at once on request (``Trainer.abort_requested``, a second Ctrl-C), between two chunks of
+    ticks: the trainer's state is whole (mid-episode), so a checkpoint of it resumes exactly."""
+
+
 def training_starts(grid: int, extent: float) -> list[list[float]]:
     """Centres of a ``grid × grid`` grid over ``[-extent, extent]²`` (64 starts by default, §6)."""
     spacing = 2 * extent / grid
@@ -57,8 +62,30 @@ def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtyp
     if cfg.method.name == "classical" or role not in cfg.game.learning_roles:
         return classical
     max_steer = game.pursuer_max_steer if role == "pursuer" else game.evader_max_steer
+    schedule = cfg.train.schedule_episodes or cfg.train.episodes  # "Max. Episodes" of eqs. (38)-(39)
     return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=max_steer,
-                      episodes=cfg.train.episodes, dtype=dtype, device=cfg.device, stream=rng.role_stream(role))
+                      episodes=schedule, dtype=dtype, device=cfg.device, stream=rng.role_stream(role))
+
+
+# Copies of every agent's state that a trainer holds at its peak: the state, the last finite one, the best
+# controller, an evaluation round's snapshot, the engine's packed carry (in and out), and the temporaries of a tick
+# and of the greedy evaluations (measured: 0.9-1.9x the real peak of the three methods at 5000-20000 learners).
+STATE_COPIES = 24
+RECORD_BYTES = 4 * 8  # the four (L, E) records, 8 bytes each, per learner and episode
+
+
+def estimate_memory(cfg: Config) -> int:
+    """About how many bytes a :class:`Trainer` of ``cfg`` needs: per learner, its records of every episode (twice:
+    a checkpoint copies them) and :data:`STATE_COPIES` copies of its agents' state, times ``cfg.learners``."""
+    import dataclasses
+
+    one = dataclasses.replace(cfg, learners=1)
+    game, keys, dtype = cfg.game.build(), rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
+    state = sum(t.numel() * t.element_size() for role in ROLES
+                for t in build_agent(one, role, game, keys, dtype).state().values())
+    game_and_counters = 32 * 8
+    per_learner = 2 * RECORD_BYTES * cfg.train.episodes + STATE_COPIES * state + game_and_counters
+    return per_learner * cfg.learners
 
 
 @dataclass
@@ -118,7 +145,8 @@ class Trainer:
         self.eval_time = 0.0
         self.compile_time = 0.0
         self.logged_upto = 0
-        self.stop_requested = False
+        self.stop_requested = False  # pause every learner at its next episode end
+        self.abort_requested = False  # stop after the current chunk of ticks (TrainingInterrupted)
         self.callbacks: list = []  # called as cb(trainer, episode) when every learner has finished `episode`
         # The return logged is the pursuer's (eq. (37)) unless only the evader learns.
         self.return_sign = -1.0 if self.learning == ["evader"] else 1.0
@@ -143,14 +171,27 @@ class Trainer:
         return ~(self.finished | self.frozen | self.paused)
 
     def completed_episodes(self) -> int:
-        """Episodes that every learner still training (not diverged) has finished."""
+        """Episodes that every learner still training (not diverged) has finished; with every learner diverged,
+        the episodes that all of them finished."""
         alive = ~self.frozen
-        return int((self.episode[alive] - 1).min()) if bool(alive.any()) else self.E
+        done = self.episode - 1
+        return int(done[alive].min()) if bool(alive.any()) else int(done.min())
+
+    def status(self) -> str:
+        """``"finished"`` (every learner still training played its ``E`` episodes), ``"paused"`` (some stopped at an
+        episode end before: ``train.stop_after``, Ctrl-C) or ``"diverged"`` (every learner diverged).  A run in which
+        nothing learns (the classical strategies) is finished."""
+        if not self.learning:
+            return "finished"
+        if bool(self.frozen.all()):
+            return "diverged"
+        return "finished" if bool((self.finished | self.frozen).all()) else "paused"
 
     # ------------------------------------------------------------------ the loop
     def train(self) -> None:
         """Run chunks of ticks until every learner has finished, diverged or paused (``train.stop_after``,
-        Ctrl-C)."""
+        :attr:`stop_requested`); raises :class:`TrainingInterrupted` after the chunk in which
+        :attr:`abort_requested` was set."""
         self._resume_paused()
         while bool(self.running.any()):
             start, eval_before = time.perf_counter(), self.eval_time
@@ -166,6 +207,9 @@ class Trainer:
             # evaluation and compile excluded: learning time is the time spent playing and learning
             self.learning_time += (time.perf_counter() - start - (self.eval_time - eval_before)
                                    - (self.engine.compile_seconds - compile_before))
+            if self.abort_requested:
+                self.abort_requested = False
+                raise TrainingInterrupted(f"stopped at once after episode {self.completed_episodes()}")
         self._evaluate_ready_rounds()
 
     def tick_state(self) -> TickState:
@@ -393,8 +437,14 @@ class Trainer:
         self.frozen, self.paused = c["frozen"].clone(), c["paused"].clone()
         self.episode_return, self.episode_td = c["episode_return"].clone(), c["episode_td"].clone()
         r = state["records"]
-        self.capture_step, self.returns = r["capture_step"].numpy().copy(), r["returns"].numpy().copy()
-        self.td_abs, self.lengths = r["td_abs"].numpy().copy(), r["lengths"].numpy().copy()
+        played = r["lengths"].shape[1]  # the checkpoint's budget; a resumed run may have a larger one
+        if played > self.E:
+            raise ValueError(f"the checkpoint's records hold {played} episodes, more than this run's {self.E}")
+        for name in ("capture_step", "returns", "td_abs", "lengths"):
+            getattr(self, name)[:, :played] = r[name].numpy()
+        # Learners that had finished the checkpoint's budget stopped at an episode end: with a larger budget they
+        # start their next episode as soon as training resumes, as they would have without the stop.
+        self.paused |= (self.episode == played + 1) & ~self.frozen & ~self.finished
         for role in self.learning:
             b = state["best"][role]
             self.best_score[role] = b["score"].numpy().copy()

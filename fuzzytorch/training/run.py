@@ -1,6 +1,10 @@
 """``run(cfg, out_dir)``: train, log to TensorBoard, checkpoint, evaluate and write ``results.json``.
 
-``train.py`` composes the Hydra config and calls :func:`run`; tests call it directly.
+``train.py`` composes the Hydra config and calls :func:`run`; tests call it directly.  Before anything is built,
+:func:`run` reads and checks the checkpoint it resumes (:mod:`fuzzytorch.training.checkpoint`), the memory the
+learners need and the run directory (one run per directory); each refusal is a one-line :class:`RunRefused` (or
+:class:`~fuzzytorch.training.checkpoint.CheckpointError`).  ``results.json`` says how the run ended
+(:data:`STATUSES`).
 """
 
 from __future__ import annotations
@@ -8,8 +12,11 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shlex
 import signal
 import sys
+import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,117 +26,175 @@ import numpy as np
 import torch
 
 from fuzzytorch import paper
-from fuzzytorch.training.config import Config, config_from_dict, to_config
-from fuzzytorch.training.loop import AllLearnersDiverged, Trainer
+from fuzzytorch.training.checkpoint import (
+    check_resumable,
+    checkpoint_payload,
+    load_training_state,
+    read_checkpoint,
+    save_checkpoint,
+)
+from fuzzytorch.training.config import Config, to_config
+from fuzzytorch.training.loop import AllLearnersDiverged, Trainer, TrainingInterrupted, estimate_memory
 from fuzzytorch.training.stats import format_times
 from fuzzytorch.training.tensorboard import TensorBoardLogger
 
 log = logging.getLogger("fuzzytorch")
 
-def save_checkpoint(path: Path, payload: dict) -> None:
-    """Write atomically: an interrupted write never leaves a broken checkpoint behind."""
-    tmp = path.with_suffix(".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+# How a run ended, as results.json's "status" says: every learner played its episodes; stopped at episode ends
+# (train.stop_after, Ctrl-C, SIGTERM) and resumable; stopped at once (a second Ctrl-C), resumable from its last
+# checkpoint, not evaluated; every learner diverged.
+STATUSES = ("finished", "paused", "interrupted", "diverged")
+# What a run writes into its directory (Hydra's own .hydra/ and train.log are not the run's).
+RUN_FILES = ("results.json", "last.pt", "best.pt", "tensorboard")
+LOCK_FILE = ".fuzzytorch.lock"
 
 
-def load_trainer(checkpoint: str | os.PathLike, map_location: str = "cpu") -> Trainer:
-    """The trainer of a finished (or paused) run, rebuilt from its ``last.pt`` or ``best.pt``.
-
-    From ``best.pt`` the learned roles' actors are the best controllers seen during training.  Use it to look at a
-    run: ``trainer.agents["pursuer"].actor.decision_table()``, ``trainer.evaluate(...)``, paths, figures.
-    """
-    payload = torch.load(checkpoint, map_location=map_location, weights_only=True)
-    cfg = config_from_dict(payload["config"])
-    cfg.device = map_location
-    trainer = Trainer(cfg)
-    trainer.load_state_dict(payload["trainer"])
-    for role, controller in payload.get("best_actor", {}).items():
-        trainer.agents[role].load_state(controller)
-    return trainer
-
-
-def checkpoint_payload(trainer: Trainer, best: bool = False) -> dict:
-    state = trainer.state_dict()
-    payload = {"config": _config_dict(trainer.cfg), "trainer": state, "kind": "best" if best else "last"}
-    if best:  # the same training state, with each learner's best actor in place of its current one
-        payload["best_actor"] = {role: state["best"][role]["actor"] for role in trainer.learning}
-    return payload
-
-
-def _config_dict(cfg: Config) -> dict:
-    import dataclasses
-
-    return dataclasses.asdict(cfg)
-
-
-@contextmanager
-def _graceful_interrupt(trainer: Trainer) -> Iterator[None]:
-    """Ctrl-C: every learner finishes its current episode, then the run checkpoints and writes its results."""
-
-    def handler(signum: int, frame: Any) -> None:
-        if trainer.stop_requested:  # a second Ctrl-C stops at once
-            raise KeyboardInterrupt
-        log.warning("interrupt: finishing the current episodes, then writing the checkpoint (Ctrl-C again to abort)")
-        trainer.stop_requested = True
-
-    previous = signal.getsignal(signal.SIGINT)
-    try:
-        signal.signal(signal.SIGINT, handler)
-    except ValueError:  # not the main thread (e.g. some launchers): no graceful interrupt
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+class RunRefused(ValueError):
+    """A run refused before anything was built (its directory holds another run, or is in use; its learners need
+    more memory than there is).  The message is one line that says why and what to do."""
 
 
 def run(cfg: Any, out_dir: str | os.PathLike) -> dict:
     """Train (unless ``method=classical``), evaluate and write everything into ``out_dir``.
 
-    Returns the content of ``results.json``.
+    With ``cfg.resume`` the run continues that checkpoint (build its configuration with
+    :func:`~fuzzytorch.training.checkpoint.resume_config`); ``out_dir`` may be the checkpoint's own directory, so
+    that its TensorBoard curves go on in one piece.  Returns the content of ``results.json``; raises
+    :class:`~fuzzytorch.training.loop.AllLearnersDiverged` (after writing everything) when every learner diverged,
+    and ``KeyboardInterrupt`` (after writing the checkpoint) on a second Ctrl-C.
     """
     cfg = to_config(cfg)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1 if cfg.learners < 256 else max(1, torch.get_num_threads()))
-    trainer = Trainer(cfg)
+    payload = None
     if cfg.resume:
-        payload = torch.load(cfg.resume, map_location=cfg.device, weights_only=True)
-        _check_resumable(payload["config"], _config_dict(cfg))
-        trainer.load_state_dict(payload["trainer"])
-        log.info("resumed from %s at episode %d", cfg.resume, trainer.completed_episodes())
+        payload = read_checkpoint(cfg.resume, map_location=cfg.device)
+        check_resumable(payload, cfg, cfg.resume)
+    check_memory(cfg)
+    out = Path(out_dir)
+    with claim_run_directory(out, cfg):
+        torch.set_num_threads(1 if cfg.learners < 256 else max(1, torch.get_num_threads()))
+        trainer = Trainer(cfg)
+        if payload is not None:
+            load_training_state(trainer, payload, cfg.resume)
+            log.info("resumed from %s at episode %d of %d", cfg.resume, trainer.completed_episodes(),
+                     cfg.train.episodes)
+        return _train_and_report(trainer, out)
 
+
+def _train_and_report(trainer: Trainer, out: Path) -> dict:
+    cfg = trainer.cfg
     logger = TensorBoardLogger(out / "tensorboard", trainer)
     trainer.callbacks.append(logger)
     trainer.callbacks.append(_Checkpointer(out, cfg.train.checkpoint_every))
-    progress = _progress_bar(cfg, trainer)
+    progress = _progress(cfg, trainer)
     if progress is not None:
         trainer.callbacks.append(progress)
-    error: BaseException | None = None
+    error: AllLearnersDiverged | TrainingInterrupted | None = None
     try:
         if trainer.learning:
             with _graceful_interrupt(trainer):
                 trainer.train()
-    except AllLearnersDiverged as exc:
+    except (AllLearnersDiverged, TrainingInterrupted) as exc:  # the trainer's state is whole: checkpoint it
         error = exc
-    finally:
+    finally:  # a bare KeyboardInterrupt (a third Ctrl-C) writes nothing more: the last checkpoint stays intact
         if progress is not None:
             progress.close()
-        save_checkpoint(out / "last.pt", checkpoint_payload(trainer))
-        if trainer.learning:
-            save_checkpoint(out / "best.pt", checkpoint_payload(trainer, best=True))
-    if error is not None:
-        logger.close()
-        raise error
-
-    results = build_results(trainer)
-    (out / "results.json").write_text(json.dumps(results, indent=1))
-    logger.finish(trainer, results)
+    save_checkpoint(out / "last.pt", checkpoint_payload(trainer))
+    if trainer.learning and cfg.eval.every > 0:  # without periodic evaluation there is no best controller
+        save_checkpoint(out / "best.pt", checkpoint_payload(trainer, best=True))
+    status = "interrupted" if isinstance(error, TrainingInterrupted) else trainer.status()
+    results = build_results(trainer, status)
+    write_atomically(out / "results.json", json.dumps(results, indent=1))
+    if status != "interrupted":
+        logger.finish(trainer, results)
     logger.close()
     print(summary_table(results, cfg))
+    if status in ("paused", "interrupted"):
+        print(f"{status} after {results['completed_episodes']} of {cfg.train.episodes} episodes; continue this run "
+              f"in its directory with:\n  {resume_command(out)}")
+    if error is not None:
+        raise error
     return results
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a uniquely named temporary file: a reader never sees half of it."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as file:
+            file.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def resume_command(out: str | os.PathLike) -> str:
+    """The ``train.py`` command that continues the run of directory ``out`` there (one TensorBoard curve)."""
+    out = Path(out).resolve()
+    checkpoint = out / "last.pt"
+    return f"python train.py {shlex.quote(f'resume={checkpoint}')} {shlex.quote(f'hydra.run.dir={out}')}"
+
+
+def check_memory(cfg: Config) -> None:
+    """Refuse a learner count whose memory estimate (:func:`~fuzzytorch.training.loop.estimate_memory`) exceeds
+    what the machine has available."""
+    need, have = estimate_memory(cfg), available_memory()
+    if have is not None and need > have:
+        gib = 2**30
+        raise RunRefused(f"learners={cfg.learners} with train.episodes={cfg.train.episodes} needs about "
+                         f"{need / gib:.1f} GiB ({need / cfg.learners / 1024:.0f} KiB per learner), more than the "
+                         f"{have / gib:.1f} GiB available here; use fewer learners per run (several runs with "
+                         f"seed=0, {cfg.learners // 2}, ... give the same learners)")
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation on this machine (``MemAvailable``), None where unknown."""
+    try:
+        with open("/proc/meminfo") as file:
+            for line in file:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+@contextmanager
+def claim_run_directory(out: Path, cfg: Config) -> Iterator[None]:
+    """Hold ``out`` for this run: refuse a directory another run is writing to (a lock, released when the process
+    ends, however it ends) or one that holds another run's files (:data:`RUN_FILES`); the run a checkpoint of
+    ``out`` resumes may continue there."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = (out / LOCK_FILE).open("a+")
+    try:
+        import fcntl
+    except ImportError:  # no POSIX locks (Windows): only the check for another run's files
+        fcntl = None
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                lock.seek(0)
+                holder = lock.read().strip() or "another process"
+                raise RunRefused(f"{out} is in use by another run ({holder}); a run directory holds one run: "
+                                 "give this one its own (hydra.run.dir=...)") from None
+            lock.seek(0)
+            lock.truncate()
+            lock.write(f"pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}")
+            lock.flush()
+        own = cfg.resume is not None and Path(cfg.resume).resolve() == (out / "last.pt").resolve()
+        found = [name for name in RUN_FILES if (out / name).exists()]
+        if found and not own:
+            raise RunRefused(f"{out} already holds another run ({', '.join(found)}); a run directory holds one run: "
+                             f"give this one its own (hydra.run.dir=...), or continue that one with "
+                             f"resume={out / 'last.pt'}")
+        yield
+    finally:
+        lock.close()  # releases the lock
 
 
 class _Checkpointer:
@@ -141,44 +206,116 @@ class _Checkpointer:
             save_checkpoint(self.out / "last.pt", checkpoint_payload(trainer))
 
 
-class _Progress:
-    def __init__(self, bar: Any) -> None:
-        self.bar = bar
+def _window(trainer: Trainer, episode: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Captured (0/1) and capture times of the last ``size`` episodes up to ``episode``, over the learners still
+    training."""
+    alive = ~trainer.frozen.cpu().numpy()
+    stats = [trainer.episode_stats(i) for i in range(max(1, episode - size + 1), episode + 1)]
+    return (np.concatenate([s["captured"][alive] for s in stats]),
+            np.concatenate([s["capture_time"][alive] for s in stats]))
+
+
+class _ProgressBar:
+    """A tqdm bar (stderr is a terminal): capture rate and mean capture time over the last 50 episodes."""
+
+    def __init__(self, cfg: Config, trainer: Trainer) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=cfg.train.episodes, initial=trainer.completed_episodes(), unit="episode",
+                        desc=f"{cfg.game.name} {cfg.method.name} ×{cfg.learners}")
 
     def __call__(self, trainer: Trainer, episode: int) -> None:
-        stats = trainer.episode_stats(episode)
-        window = range(max(1, episode - 49), episode + 1)
-        captured = np.concatenate([trainer.episode_stats(i)["captured"] for i in window])
-        times = np.concatenate([trainer.episode_stats(i)["capture_time"] for i in window])
+        captured, times = _window(trainer, episode, 50)
         self.bar.set_postfix(capture_rate=f"{np.nanmean(captured):.2f}",
                              capture_time=f"{np.nanmean(times):.1f}s" if np.isfinite(times).any() else "-",
                              refresh=False)
-        del stats
         self.bar.update(1)
 
     def close(self) -> None:
         self.bar.close()
 
 
-def _progress_bar(cfg: Config, trainer: Trainer) -> _Progress | None:
-    if not cfg.train.progress or not sys.stderr.isatty() or not trainer.learning:
+class _ProgressLog:
+    """Stderr not a terminal (nohup, a log file, SLURM, CI): instead of the bar, a log line every ``every``
+    episodes with the capture rate and median capture time over those episodes, steps per second of learning and
+    the time left."""
+
+    def __init__(self, trainer: Trainer, every: int) -> None:
+        self.every = every
+        self.first = trainer.completed_episodes()
+        self.target = trainer.cfg.train.stop_after or trainer.E
+        self.started = time.perf_counter()
+
+    def __call__(self, trainer: Trainer, episode: int) -> None:
+        if episode % self.every and episode != self.target:
+            return
+        captured, times = _window(trainer, episode, self.every)
+        times = times[np.isfinite(times)]
+        median = f"{np.median(times):.1f} s" if times.size else "-"
+        sps = trainer.total_steps() / trainer.learning_time if trainer.learning_time > 0 else 0.0
+        elapsed = time.perf_counter() - self.started
+        left = elapsed / max(episode - self.first, 1) * max(self.target - episode, 0)
+        log.info("episode %d/%d: capture rate %.2f, median capture time %s (last %d episodes, all learners); "
+                 "%.0f steps/s; %s left", episode, trainer.E, float(np.nanmean(captured)) if captured.size else 0.0,
+                 median, min(self.every, episode), sps, _duration(left))
+
+    def close(self) -> None:
+        pass
+
+
+def _duration(seconds: float) -> str:
+    seconds = round(seconds)
+    if seconds < 60:
+        return f"{seconds} s"
+    minutes, seconds = divmod(seconds, 60)
+    if minutes < 60:
+        return f"{minutes} min {seconds:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"
+
+
+def _progress(cfg: Config, trainer: Trainer) -> _ProgressBar | _ProgressLog | None:
+    if not cfg.train.progress or not trainer.learning:
         return None
-    from tqdm import tqdm
-
-    return _Progress(tqdm(total=cfg.train.episodes, initial=trainer.completed_episodes(), unit="episode",
-                          desc=f"{cfg.game.name} {cfg.method.name} ×{cfg.learners}"))
-
-
-def _check_resumable(saved: dict, current: dict) -> None:
-    """A checkpoint resumes only the run that wrote it (the budget may grow; nothing else may change)."""
-    for key in ("game", "method", "learners", "seed", "dtype"):
-        if saved[key] != current[key]:
-            raise ValueError(f"resume: the checkpoint's {key} ({saved[key]!r}) differs from this run's "
-                             f"({current[key]!r})")
+    if sys.stderr.isatty():
+        return _ProgressBar(cfg, trainer)
+    target = cfg.train.stop_after or cfg.train.episodes
+    return _ProgressLog(trainer, cfg.log.progress_every or max(1, target // 20))
 
 
-def build_results(trainer: Trainer) -> dict:
-    """The content of ``results.json`` (schema in the README)."""
+@contextmanager
+def _graceful_interrupt(trainer: Trainer) -> Iterator[None]:
+    """Ctrl-C or SIGTERM (a scheduler's stop): every learner finishes its current episode, then the run checkpoints
+    and writes its results (status "paused").  A second one stops after the current chunk of ticks, mid-episode,
+    with a checkpoint that resumes exactly (status "interrupted"); a third stops at once and writes nothing more."""
+
+    def handler(signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if trainer.abort_requested:
+            raise KeyboardInterrupt
+        if trainer.stop_requested:
+            log.warning("%s again: stopping after the current ticks (once more to stop at once, with no checkpoint)",
+                        name)
+            trainer.abort_requested = True
+            return
+        log.warning("%s: finishing the current episodes, then writing the checkpoint (again to stop sooner)", name)
+        trainer.stop_requested = True
+
+    signals = (signal.SIGINT, signal.SIGTERM)
+    try:
+        previous = {s: signal.signal(s, handler) for s in signals}
+    except ValueError:  # not the main thread (e.g. some launchers): no graceful interrupt
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def build_results(trainer: Trainer, status: str = "finished") -> dict:
+    """The content of ``results.json`` (schema in the README); an ``"interrupted"`` run is not evaluated."""
     cfg = trainer.cfg
     positions = [list(map(float, p)) for p in cfg.evaluation_positions()]
     rows = []
@@ -191,8 +328,9 @@ def build_results(trainer: Trainer) -> dict:
             rows.append({"evader_start": start, "pursuer": pursuer, "evader": evader, "controller": controller,
                          "capture_time_s": values})
 
-    for controller in ("final", "best"):
-        if not trainer.learning:
+    controllers = ("final", "best") if cfg.eval.every > 0 else ("final",)  # "best": from the periodic evaluation
+    for controller in controllers:
+        if not trainer.learning or status == "interrupted":
             break
         policies = {role: (trainer.agents[role].policy() if controller == "final" else
                            trainer.agents[role].policy(trainer.best_actor[role])) for role in trainer.learning}
@@ -202,8 +340,8 @@ def build_results(trainer: Trainer) -> dict:
             add("classical", "learned", controller, {"evader": policies["evader"]})
         if len(policies) == 2:
             add("learned", "learned", controller, policies)
-    classical = trainer.evaluate({}, positions)
-    for s, start in enumerate(positions):
+    classical = trainer.evaluate({}, positions) if status != "interrupted" else []
+    for s, start in enumerate(positions if classical else []):
         rows.append({"evader_start": start, "pursuer": "classical", "evader": "classical", "controller": "final",
                      "capture_time_s": [classical[0][s]]})
     return {
@@ -212,6 +350,8 @@ def build_results(trainer: Trainer) -> dict:
         "seed": cfg.seed,
         "learners": cfg.learners,
         "episodes": cfg.train.episodes,
+        "completed_episodes": trainer.completed_episodes() if trainer.learning else 0,
+        "status": status,
         "learning_time_s": round(trainer.learning_time, 3),
         "compile_time_s": round(trainer.compile_time, 3),
         "steps": trainer.total_steps(),
@@ -222,19 +362,21 @@ def build_results(trainer: Trainer) -> dict:
 
 def summary_table(results: dict, cfg: Config) -> str:
     """One row per evaluation start: classical, this run (median [min–max] over learners), the paper's value for
-    this method where the paper has one."""
+    this method where the paper has one; the title says how the run ended when it did not finish."""
     rows = results["evaluation"]
     starts = [tuple(r["evader_start"]) for r in rows if r["pursuer"] == r["evader"] == "classical"]
     pairings = sorted({(r["pursuer"], r["evader"]) for r in rows} - {("classical", "classical")})
+    controllers = [c for c in ("final", "best")
+                   if any(r["controller"] == c and "learned" in (r["pursuer"], r["evader"]) for r in rows)]
     header = ["evader start", "classical"]
     for p, e in pairings:
-        header += [f"{p} P vs {e} E ({c})" for c in ("final", "best")]
+        header += [f"{p} P vs {e} E ({c})" for c in controllers]
     reference = paper.CAPTURE_TIMES.get(cfg.game.case, {}).get(cfg.method.name)
     if reference and cfg.method.name != "classical":
         header.append(f"paper {cfg.method.name}")
     else:
         reference = None
-    lines = [" | ".join(header), " | ".join("---" for _ in header)]
+    lines = [" | ".join(header), " | ".join("---" for _ in header)] if rows else []
     for start in starts:
         def cell(p: str, e: str, c: str, start: tuple = start) -> str:
             match = [r for r in rows if tuple(r["evader_start"]) == start and (r["pursuer"], r["evader"],
@@ -243,11 +385,13 @@ def summary_table(results: dict, cfg: Config) -> str:
 
         line = [f"({start[0]:g}, {start[1]:g})", cell("classical", "classical", "final")]
         for p, e in pairings:
-            line += [cell(p, e, "final"), cell(p, e, "best")]
+            line += [cell(p, e, c) for c in controllers]
         if reference:
             line.append(f"{reference[start]:.1f}" if start in reference else "-")
         lines.append(" | ".join(line))
-    title = (f"{results['game']} / {results['method']}: capture time (s), median [min–max] over "
+    ended = "" if results["status"] == "finished" else (
+        f" — {results['status'].upper()} after {results['completed_episodes']} of {results['episodes']} episodes")
+    title = (f"{results['game']} / {results['method']}{ended}: capture time (s), median [min–max] over "
              f"{results['learners']} learner(s); learning time {results['learning_time_s']:.1f} s, "
              f"{results['steps']} steps")
     return "\n".join(["", title, *lines, ""])

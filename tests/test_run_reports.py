@@ -1,0 +1,102 @@
+"""A run says what it did: status and episodes in results.json, progress lines without a terminal, the compile
+announced and kept out of the learning time, the compile decision by the work, a refusal for too many learners."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import re
+import time
+
+import numpy as np
+import pytest
+import torch
+from conftest import compose, run_train_py
+
+from fuzzytorch.training import RunRefused, Trainer, run, to_config
+from fuzzytorch.training.loop import estimate_memory
+
+run_module = importlib.import_module("fuzzytorch.training.run")  # the module, not the function of that name
+
+SMALL = ["game.max_steps=150", "train.progress=false", "learners=2"]
+
+
+def test_without_a_terminal_a_progress_line_every_n_episodes_replaces_the_bar(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="fuzzytorch")
+    run(compose(["train.episodes=6", "learners=2", "game.max_steps=150", "log.progress_every=2"]), tmp_path)
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("episode ")]
+    assert [line.split(":")[0] for line in lines] == ["episode 2/6", "episode 4/6", "episode 6/6"]
+    records = torch.load(tmp_path / "last.pt", weights_only=True)["trainer"]["records"]["capture_step"].numpy()
+    for line, last in zip(lines, (2, 4, 6), strict=True):
+        window = records[:, last - 2:last]
+        rate = float(re.search(r"capture rate (\d\.\d\d)", line).group(1))
+        assert rate == pytest.approx((window >= 0).mean(), abs=0.005)
+        times = window[window >= 0] * 0.1
+        assert (f"median capture time {np.median(times):.1f} s" if times.size else "median capture time -") in line
+        assert re.search(r"; \d+ steps/s; \d+ s left$", line), line
+
+
+def test_progress_lines_and_the_engine_log_reach_the_console_and_train_log(tmp_path):
+    out = tmp_path / "run"
+    proc = run_train_py(["train.episodes=3", "game.max_steps=100", f"hydra.run.dir={out}"], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    log_file = (out / "train.log").read_text()
+    for text in (proc.stdout, log_file):
+        assert "engine: 1 learners × up to 300 ticks would take" in text  # what it decided about compiling
+        assert "episode 3/3: capture rate" in text
+
+
+def test_the_compile_is_announced_before_it_starts_and_kept_out_of_the_learning_time(tmp_path, caplog, monkeypatch):
+    def slow_compile(function, **kwargs):  # stands in for torch.compile: the first call takes 1.5 s longer
+        calls = []
+
+        def compiled(*args):
+            if not calls:
+                time.sleep(1.5)
+            calls.append(1)
+            return function(*args)
+
+        return compiled
+
+    monkeypatch.setattr(torch, "compile", slow_compile)
+    caplog.set_level(logging.INFO, logger="fuzzytorch")
+    start = time.perf_counter()
+    results = run(compose(["train.episodes=2", *SMALL, "game.max_steps=50", "train.compile=true"]), tmp_path)
+    wall = time.perf_counter() - start
+    messages = [r.getMessage() for r in caplog.records]
+    announce = next(i for i, m in enumerate(messages) if m.startswith("engine: compiling 64 ticks per call for 2 "
+                                                                      "learners (about 10-30 s the first time"))
+    done = next(i for i, m in enumerate(messages) if m.startswith("engine: compiled in"))
+    assert announce < done
+    assert results["compile_time_s"] >= 1.5
+    assert results["learning_time_s"] < wall - 1.5  # the compile is not learning time (nor in charts/SPS)
+
+
+@pytest.mark.parametrize(("learners", "episodes", "compiled"), [(512, 20, True), (1, 5, False), (1, 1000, True)])
+def test_the_compile_decision_counts_learners_and_ticks(learners, episodes, compiled):
+    """The issue's case: learners=512 train.episodes=20 ran eagerly for over 10 minutes."""
+    trainer = Trainer(to_config(compose([f"learners={learners}", f"train.episodes={episodes}"])))
+    assert trainer.engine.compiled is compiled
+
+
+def test_too_many_learners_for_the_memory_are_refused_with_the_estimate(tmp_path, monkeypatch):
+    cfg = to_config(compose(["learners=1048576"]))  # within the range of `learners`
+    need = estimate_memory(cfg)
+    assert need > 32 * 2**30  # the issue measured ~32 GB before it was killed
+    assert need == 1048576 * estimate_memory(to_config(compose(["learners=1"])))
+    monkeypatch.setattr(run_module, "available_memory", lambda: 16 * 2**30)
+    message = (rf"learners=1048576 with train.episodes=1000 needs about {need / 2**30:.1f} GiB \(\d+ KiB per "
+               r"learner\), more than the 16.0 GiB available here")
+    with pytest.raises(RunRefused, match=message):
+        run(cfg, tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # refused before anything was built
+
+
+def test_train_py_refuses_too_many_learners_in_one_line(tmp_path):
+    cfg = to_config(compose(["learners=1048576"]))
+    available = run_module.available_memory()
+    if available is None or estimate_memory(cfg) <= available:
+        pytest.skip("this machine has the memory for a million learners")
+    proc = run_train_py(["learners=1048576", f"hydra.run.dir={tmp_path / 'out'}"], cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stdout + proc.stderr
+    assert "refused: learners=1048576 with train.episodes=1000 needs about" in proc.stdout + proc.stderr
