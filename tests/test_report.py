@@ -224,3 +224,21 @@ def test_a_partial_sweep_is_reported_with_what_is_missing(sweep, tmp_path):
     assert "broken/results.json: unreadable results" in text
     assert row(table_after(text, "### Case 1 (Table II)"), "QLFIS (proposed)", "ours")[2] == "not in this sweep"
     assert not list((tmp_path / "out").glob("*.png"))
+
+
+def test_runs_that_did_not_finish_are_listed_and_never_pooled(sweep, tmp_path):
+    partial = tmp_path / "sweep"
+    shutil.copytree(sweep / "0", partial / "finished")
+    shutil.copytree(sweep / "1", partial / "classical")
+    run(compose(["game=case1", "method=qlfis", *TINY, "train.stop_after=1", "seed=5"]), partial / "paused")
+    text = write_report(partial, tmp_path / "out").read_text()
+    assert "2 finished run(s) (1 left out, not finished)" in text
+    assert "`paused` (paused after 1 of 3 episodes)" in text.split("**Left out of every table and figure**")[1]
+    runs_table = table_after(text, "## Runs")
+    assert row(runs_table, "`paused`")[6] == "paused after 1 of 3 episodes"
+    assert row(runs_table, "`finished`")[6] == "finished"
+    final = row(table_after(text, "### Case 1 (Table II)"), "QLFIS (proposed)", "ours, final")
+    assert final[6].endswith("/8") and final[7].endswith("(L = 2)")  # the finished run's 2 learners only
+    runs = report.collect(partial)
+    with pytest.raises(ValueError, match=r"only finished runs can be pooled; not finished: .*paused \(paused after 1"):
+        report.pooled(runs, ("learned", "classical"), "final")

@@ -5,7 +5,11 @@ Hydra multirun such as ``multirun/<date>/<time>/``, or any tree of run directori
 (``last.pt``, ``best.pt``) and TensorBoard logs, and writes ``report.md`` and its PNG figures (by default into
 ``<sweep dir>/report``).  What the sweep lacks (a case, a method, a checkpoint) is listed, never fatal.
 
-Runs of the same game and method (e.g. several seeds) are pooled: their learners are counted together.
+Runs of the same game and method (e.g. several seeds) are pooled: their learners are counted together.  Only
+finished runs (``"status": "finished"`` in ``results.json``) enter the tables and figures; a paused, interrupted or
+diverged run is listed with its status and the episodes it completed, and left out (:func:`pooled` refuses it).  A
+``results.json`` without a status (written before fuzzytorch recorded one) cannot tell: it is taken as finished and
+marked "no status recorded" in the list of runs.
 
 The package, by concern: :mod:`~fuzzytorch.report.runs` reads the runs and their checkpoints,
 :mod:`~fuzzytorch.report.statistics` computes over learners, :mod:`~fuzzytorch.report.tables` and

@@ -47,8 +47,9 @@ from fuzzytorch.report.tables import (
 class _Report:
     """Builds the report's sections in order; each ``section_*`` returns Markdown and writes its figures."""
 
-    def __init__(self, runs: list[RunSummary], sweep: Path, out: Path, problems: list[str]) -> None:
-        self.runs, self.sweep, self.out = runs, sweep, out
+    def __init__(self, runs: list[RunSummary], sweep: Path, out: Path, problems: list[str],
+                 left_out: list[RunSummary]) -> None:
+        self.runs, self.sweep, self.out, self.left_out = runs, sweep, out, left_out
         self.checkpoints = Checkpoints()
         self.problems = problems
         self.cases = sorted({r.case for r in runs if r.case is not None})
@@ -66,9 +67,14 @@ class _Report:
 
     def section_runs(self) -> str:
         rows = [[f"`{self._where(r)}`", r.game, r.method, str(r.seed), str(r.learners), str(r.episodes),
-                 f"{r.learning_time_s:.1f}", str(len(r.diverged))] for r in self.runs]
-        text = markdown_table(["run", "game", "method", "seed", "learners", "episodes", "learning time (s)",
-                                "diverged"], rows)
+                 r.describe_status(), f"{r.learning_time_s:.1f}", str(len(r.diverged))]
+                for r in sorted([*self.runs, *self.left_out], key=lambda r: r.path)]
+        text = markdown_table(["run", "game", "method", "seed", "learners", "episodes", "status", "learning time (s)",
+                               "diverged"], rows)
+        if self.left_out:
+            text += ("\n\n**Left out of every table and figure** (not finished, so not comparable with finished runs; "
+                     "continue them with `python train.py resume=<run>/last.pt hydra.run.dir=<run>`): "
+                     + "; ".join(f"`{self._where(r)}` ({r.describe_status()})" for r in self.left_out) + ".")
         pooled_groups = [f"case {c} / {method_label(m)} ({len(select(self.runs, c, m))} runs)" for c in self.cases
                          for m in methods_in(select(self.runs, c)) if len(select(self.runs, c, m)) > 1]
         if pooled_groups:
@@ -290,13 +296,17 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Pa
     out = Path(out_dir) if out_dir is not None else sweep / "report"
     out.mkdir(parents=True, exist_ok=True)
     problems: list[str] = []
-    runs = [r for r in collect(sweep, problems) if out.resolve() not in r.path.resolve().parents]
-    report = _Report(runs, sweep, out, problems)
-    header = (f"# Reproduction of Desouky & Schwartz (2011): report\n\nSweep: `{sweep}` — {len(runs)} run(s), "
+    found = [r for r in collect(sweep, problems) if out.resolve() not in r.path.resolve().parents]
+    runs = [r for r in found if r.finished]  # a paused, interrupted or diverged run is listed, never pooled
+    report = _Report(runs, sweep, out, problems, left_out=[r for r in found if not r.finished])
+    header = (f"# Reproduction of Desouky & Schwartz (2011): report\n\nSweep: `{sweep}` — {len(runs)} finished "
+              f"run(s){f' ({len(found) - len(runs)} left out, not finished)' if len(found) > len(runs) else ''}, "
               f"games {', '.join(f'case {c}' for c in report.cases) or 'none'}, methods "
               f"{', '.join(method_label(m) for m in methods_in(runs)) or 'none'}.")
-    if not runs:
+    if not found:
         sections = [header, "_No `results.json` under this directory._"]
+    elif not runs:
+        sections = [header, report.section_runs(), "_No finished run under this directory._"]
     else:
         sections = [header, report.section_runs(), report.section_capture_times(), report.section_within_classical(),
                     report.section_learning_time(), report.section_decision_tables(), report.section_memberships(),

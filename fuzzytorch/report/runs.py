@@ -69,6 +69,22 @@ class RunSummary:
     steps: int
     evaluation: list[dict]
     diverged: list[dict]
+    status: str | None = None  # results.json's "status"; None: written before fuzzytorch recorded one
+    completed_episodes: int | None = None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run played its whole budget; a run without a status (an older results.json) is taken as
+        finished, and :meth:`describe_status` says it was not recorded."""
+        return self.status in ("finished", None)
+
+    def describe_status(self) -> str:
+        """``finished``, or e.g. ``paused after 100 of 1000 episodes``."""
+        if self.status is None:
+            return "— (no status recorded)"
+        if self.status == "finished":
+            return "finished"
+        return f"{self.status} after {self.completed_episodes} of {self.episodes} episodes"
 
     def checkpoint(self, kind: str) -> Path | None:
         """``last.pt`` (``kind="last"``) or ``best.pt`` (``"best"``), if the run wrote it."""
@@ -148,6 +164,7 @@ def collect(sweep_dir: str | Path, problems: list[str] | None = None) -> list[Ru
                 method=str(data["method"]), seed=int(data["seed"]), learners=int(data["learners"]),
                 episodes=int(data["episodes"]), learning_time_s=float(data["learning_time_s"]),
                 steps=int(data["steps"]), evaluation=list(data["evaluation"]), diverged=list(data.get("diverged", [])),
+                status=data.get("status"), completed_episodes=data.get("completed_episodes"),
             ))
         except (OSError, ValueError, KeyError, TypeError) as error:
             message = f"{path}: unreadable results ({type(error).__name__}: {error})"
@@ -169,7 +186,13 @@ def methods_in(runs: Sequence[RunSummary]) -> list[str]:
 
 
 def pooled(runs: Sequence[RunSummary], pairing: Pairing, controller: str) -> dict[Start, list[float | None]]:
-    """Capture times per start with the learners of every run put together (run order, then learner order)."""
+    """Capture times per start with the learners of every run put together (run order, then learner order).
+
+    Only finished runs pool: a paused, interrupted or diverged run raises ``ValueError`` (its learners did not play
+    the budget the others played)."""
+    unfinished = [f"{r.path} ({r.describe_status()})" for r in runs if not r.finished]
+    if unfinished:
+        raise ValueError(f"only finished runs can be pooled; not finished: {', '.join(unfinished)}")
     out: dict[Start, list[float | None]] = {}
     for run in runs:
         for start, values in run.times(pairing, controller).items():
