@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 
 def check_range(prefix: str, name: str, value: float, low: float | None, high: float | None,
                 low_open: bool = False, high_open: bool = False) -> None:
-    """Raise ``ValueError("<prefix>.<name> must be in <range>, got <value>")`` when ``value`` is outside the range."""
-    ok = True
+    """Raise ``ValueError("<prefix>.<name> must be in <range>, got <value>")`` when ``value`` is outside the range
+    or not a finite number (an open end of the range is not an allowed value: ``inf`` is refused)."""
+    finite = not isinstance(value, float) or math.isfinite(value)
+    ok = finite
     if low is not None:
         ok &= value > low if low_open else value >= low
     if high is not None:
@@ -15,7 +19,7 @@ def check_range(prefix: str, name: str, value: float, low: float | None, high: f
         left = ("(" if low_open else "[") + (_number(low) if low is not None else "-inf")
         right = (_number(high) if high is not None else "inf") + (")" if high_open else "]")
         key = f"{prefix}.{name}" if prefix else name
-        raise ValueError(f"{key} must be in {left}, {right}, got {value!r}")
+        raise ValueError(f"{key} must be {'' if finite else 'a finite number '}in {left}, {right}, got {value!r}")
 
 
 def check_choice(prefix: str, name: str, value: object, choices: tuple) -> None:

@@ -43,6 +43,10 @@ class GameConfig:
             self.build()
         except ValueError as error:
             raise ValueError(f"game.{error}") from None
+        if (self.learners == "both") != (self.case == 3):  # case 3 *is* case 1's game with both players learning
+            allowed = "'both' (case 3 is the game in which both players learn)" if self.case == 3 else (
+                f"'pursuer' or 'evader' (one player learns in case {self.case}; both learn in game=case3)")
+            raise ValueError(f"game.learners must be {allowed}, got {self.learners!r}")
 
     def build(self) -> PursuitEvasion:
         fields = {f.name for f in dataclasses.fields(PursuitEvasion)}
@@ -161,6 +165,36 @@ class Config:
 
             if not torch.cuda.is_available():
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
+        self._check_finite()
+        self._check_starts()
+
+    def _check_finite(self) -> None:
+        """Every float setting of every section is finite (keys without a range too, e.g. ``initial_consequents``)."""
+        for section in ("game", "method", "train", "eval", "log"):
+            node = getattr(self, section)
+            for f in dataclasses.fields(node):
+                value = getattr(node, f.name)
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"{section}.{f.name} must be a finite number, got {value!r}")
+
+    def _check_starts(self) -> None:
+        """No evader start (evaluation, selection, training) within the capture radius of the pursuer's start:
+        such a game ends before it begins."""
+        game = self.game.build()
+        (px, py), radius = game.pursuer_start, game.capture_radius
+        for key, starts in (("eval.positions", self.evaluation_positions()),
+                            ("eval.select_positions", self.eval.select_positions)):
+            for x, y in starts or []:
+                if math.hypot(x - px, y - py) <= radius:
+                    raise ValueError(f"{key} must be farther than the capture radius ({radius:g} m) from the "
+                                     f"pursuer's start ({px:g}, {py:g}), got [{x:g}, {y:g}]")
+        grid, extent = self.train.start_grid, self.train.start_extent
+        coords = [-extent + 2 * extent / grid * (i + 0.5) for i in range(grid)]
+        nearest = min(math.hypot(x - px, y - py) for x in coords for y in coords)
+        if nearest <= radius:
+            raise ValueError(f"train.start_grid={grid} with train.start_extent={extent:g} puts a training start "
+                             f"{nearest:g} m from the pursuer, within the capture radius ({radius:g} m); use an even "
+                             "start_grid or a larger start_extent")
 
     def evaluation_positions(self) -> list[list[float]]:
         """The reported evaluation starts: ``eval.positions``, or the paper's four for the case (Tables II, IV)."""
