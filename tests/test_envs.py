@@ -195,3 +195,42 @@ def test_parallel_env_plays_the_two_classical_players():
     env.reset()
     with pytest.raises(ValueError, match="missing action"):
         env.step({"pursuer_0": np.zeros(1, dtype=np.float32)})
+
+
+@pytest.mark.parametrize("max_steps", [600, 20])  # ends by capture, and by the time limit
+def test_a_step_after_the_game_ended_raises(max_steps):
+    env = PursuitEvasionEnv(case=1, evader_start=(2.0, 4.0), max_steps=max_steps)
+    with pytest.raises(gym.error.ResetNeeded, match="call reset"):
+        env.step(np.zeros(1, dtype=np.float32))  # before the first reset
+    obs, _ = env.reset()
+    for _ in range(max_steps):
+        obs, _, terminated, truncated, _ = env.step(classical_action(obs, 0.5))
+        if terminated or truncated:
+            break
+    assert terminated if max_steps == 600 else truncated
+    with pytest.raises(gym.error.ResetNeeded, match="the game has ended"):
+        env.step(classical_action(obs, 0.5))
+    env.reset()
+    env.step(classical_action(obs, 0.5))  # a new game steps again
+
+
+def test_the_reported_distance_is_never_clipped():
+    env = PursuitEvasionEnv(arena=60.0)
+    _, info = env.reset(options={"evader_start": (30.0, 40.0)})
+    assert info["distance"] == 50.0
+    *_, info = env.step(np.zeros(1, dtype=np.float32))
+    assert 49.0 < info["distance"] < 50.0
+    with pytest.raises(ValueError, match=r"is 1e\+09 m from the pursuer, farther than this env's observation space "
+                                         r"covers \(84.85 m"):
+        env.reset(options={"evader_start": (1e9, 0.0)})
+    far = PursuitEvasionEnv(evader_start=(1e9, 0.0))  # made for it: the space covers it
+    _, info = far.reset()
+    assert info["distance"] == 1e9 and far.observation_space.contains(far.reset()[0])
+
+
+def test_the_parallel_env_reports_the_true_distance_too():
+    env = PursuitEvasionParallelEnv(case=3, arena=60.0)
+    _, infos = env.reset(options={"evader_start": (30.0, 40.0)})
+    assert infos["pursuer_0"]["distance"] == 50.0
+    with pytest.raises(ValueError, match="farther than this env's observation space covers"):
+        env.reset(options={"evader_start": (1e9, 0.0)})

@@ -70,6 +70,7 @@ class SingleGame:
             farthest = max(farthest, math.hypot(self.evader_start[0] - px, self.evader_start[1] - py))
         travel = (self.game.pursuer_speed + self.game.evader_speed) * self.game.duration
         rate = 2.0 * math.pi / self.game.time_step
+        self.max_start_distance = farthest  # starts the observation space covers for a whole game
         self.max_distance = farthest + travel
         self.observation_low = np.array([-math.pi, -rate, 0.0, -math.pi], dtype=np.float32)
         self.observation_high = np.array([math.pi, rate, self.max_distance, math.pi], dtype=np.float32)
@@ -81,6 +82,23 @@ class SingleGame:
         if values.shape != (2,) or not np.all(np.isfinite(values)):
             raise ValueError(f"evader_start must be a pair (x, y) of finite numbers, got {start!r}")
         return float(values[0]), float(values[1])
+
+    def check_covered(self, start: tuple[float, float]) -> tuple[float, float]:
+        """``start``, or a ValueError if it lies farther from the pursuer than the observation space covers (its
+        distance would be clipped)."""
+        px, py = self.game.pursuer_start
+        distance = math.hypot(start[0] - px, start[1] - py)
+        if distance > self.max_start_distance:
+            raise ValueError(
+                f"evader_start {start} is {distance:.4g} m from the pursuer, farther than this env's observation "
+                f"space covers ({self.max_start_distance:.4g} m: the arena's corners or the evader_start it was made "
+                f"with); make the env with evader_start={start} or a larger arena"
+            )
+        return start
+
+    def distance(self, state: GameState) -> float:
+        """The distance between the cars, eq. (34) (m), as it is: not clipped to the observation space."""
+        return float(self.game.observe_both(state)[0][2])
 
     def observation_space(self) -> spaces.Box:
         """``Box`` of ``[delta, delta_rate, distance, relative_heading]``, see :class:`PursuitEvasion`."""
@@ -192,7 +210,9 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode End
     Terminated on capture, the distance after a step below 0.1 m, eq. (19) (``info["capture_time"]`` then
-    holds steps x T in seconds). Truncated after ``max_steps`` steps (600, i.e. 60 s) without capture.
+    holds steps x T in seconds). Truncated after ``max_steps`` steps (600, i.e. 60 s) without capture. A step
+    after either raises ``gymnasium.error.ResetNeeded``. ``info["distance"]`` is the true distance, never clipped;
+    a start passed to ``reset`` farther than the observation space covers raises a ValueError.
 
     ## Arguments
     ``gymnasium.make("fuzzytorch/PursuitEvasion-v0", case=1, player="pursuer", evader_start=None, arena=10.0,
@@ -225,6 +245,7 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = self.single.action_space(player)
         self._state = self.single.initial_state(self.single.evader_start or (0.0, 0.0))
         self._trail: list[tuple[float, float, float, float]] = []
+        self._needs_reset = True  # before the first reset and after the game ended
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -232,16 +253,24 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
         """Starts a new game; ``options={"evader_start": (x, y)}`` overrides the start for this game."""
         super().reset(seed=seed)
         if options is not None and options.get("evader_start") is not None:
-            start = self.single.check_start(options["evader_start"])
+            start = self.single.check_covered(self.single.check_start(options["evader_start"]))
         else:
             start = self.single.draw_start(self.np_random)
         self._state = self.single.initial_state(start)
         self._trail = [self._positions()]
+        self._needs_reset = False
         obs = self.single.observations(self._state)[self.player]
-        return obs, {"evader_start": start, "distance": float(obs[2])}
+        return obs, {"evader_start": start, "distance": self.single.distance(self._state)}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Plays one tick with the learner's steering ``action`` and the opponent's classical steering."""
+        """Plays one tick with the learner's steering ``action`` and the opponent's classical steering.
+
+        Raises ``gymnasium.error.ResetNeeded`` once the game has ended (terminated or truncated), or before the first
+        :meth:`reset`: a finished game does not go on.
+        """
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("the game has ended (terminated or truncated), or was never started: call "
+                                        "reset() before step()")
         steer = steering_from_action(action)
         if self.player == "pursuer":
             result = self.single.step(self._state, steer, None)
@@ -256,8 +285,9 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
             self._trail.append(self._positions())
         obs = self.single.observations(self._state)[self.player]
         terminated = bool(result.terminated)
+        self._needs_reset = terminated or bool(result.truncated)
         info: dict[str, Any] = {
-            "distance": float(obs[2]),
+            "distance": self.single.distance(self._state),
             "steering": float(own),
             "opponent_steering": float(other),
         }

@@ -101,14 +101,14 @@ class PursuitEvasionParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
         if options is not None and options.get("evader_start") is not None:
-            start = self.single.check_start(options["evader_start"])
+            start = self.single.check_covered(self.single.check_start(options["evader_start"]))
         else:
             start = self.single.draw_start(self._np_random)
         self._state = self.single.initial_state(start)
         self._trail = [self._positions()]
         self.agents = list(self.possible_agents)
         obs = self.single.observations(self._state)
-        info = {"evader_start": start, "distance": float(obs["pursuer"][2])}
+        info = {"evader_start": start, "distance": self.single.distance(self._state)}
         return {PURSUER: obs["pursuer"], EVADER: obs["evader"]}, {agent: dict(info) for agent in self.agents}
 
     def step(
@@ -132,7 +132,7 @@ class PursuitEvasionParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         reward_p = float(result.reward_p)
         terminated = bool(result.terminated)
         truncated = bool(result.truncated)
-        info: dict[str, Any] = {"distance": float(obs["pursuer"][2])}
+        info: dict[str, Any] = {"distance": self.single.distance(self._state)}
         if terminated:
             info["capture_time"] = round(int(result.state.steps) * self.game.time_step, 10)
         infos = {
