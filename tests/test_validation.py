@@ -64,9 +64,6 @@ def test_the_roles_the_cases_allow_compose(overrides):
                                "start (0, 0), got [0, 0]"),
     ("eval.positions=[[-6,7],[0.05,-0.05]]", "got [0.05, -0.05]"),
     ("eval.select_positions=[[0.1,0]]", "eval.select_positions must be farther than the capture radius"),
-    ("train.start_grid=3", "train.start_grid=3 with train.start_extent=10 puts a training start 0 m from the "
-                           "pursuer"),
-    ("train.start_extent=0.05", "train.start_grid=8 with train.start_extent=0.05 puts a training start"),
 ])
 def test_no_start_lies_within_the_capture_radius(override, message):
     with pytest.raises(ValueError) as info:
@@ -75,7 +72,7 @@ def test_no_start_lies_within_the_capture_radius(override, message):
 
 
 def test_starts_just_outside_the_capture_radius_compose():
-    cfg = to_config(compose(["eval.positions=[[0.11,0]]", "train.start_grid=2", "train.start_extent=0.3"]))
+    cfg = to_config(compose(["eval.positions=[[0.11,0]]"]))
     assert cfg.eval.positions == [[0.11, 0.0]]
 
 

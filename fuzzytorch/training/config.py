@@ -178,8 +178,8 @@ class Config:
                     raise ValueError(f"{section}.{f.name} must be a finite number, got {value!r}")
 
     def _check_starts(self) -> None:
-        """No evader start (evaluation, selection, training) within the capture radius of the pursuer's start:
-        such a game ends before it begins."""
+        """No reported or selection start within the capture radius of the pursuer's start: such a game ends
+        before it begins, and its "capture time" would mean nothing."""
         game = self.game.build()
         (px, py), radius = game.pursuer_start, game.capture_radius
         for key, starts in (("eval.positions", self.evaluation_positions()),
@@ -188,13 +188,6 @@ class Config:
                 if math.hypot(x - px, y - py) <= radius:
                     raise ValueError(f"{key} must be farther than the capture radius ({radius:g} m) from the "
                                      f"pursuer's start ({px:g}, {py:g}), got [{x:g}, {y:g}]")
-        grid, extent = self.train.start_grid, self.train.start_extent
-        coords = [-extent + 2 * extent / grid * (i + 0.5) for i in range(grid)]
-        nearest = min(math.hypot(x - px, y - py) for x in coords for y in coords)
-        if nearest <= radius:
-            raise ValueError(f"train.start_grid={grid} with train.start_extent={extent:g} puts a training start "
-                             f"{nearest:g} m from the pursuer, within the capture radius ({radius:g} m); use an even "
-                             "start_grid or a larger start_extent")
 
     def evaluation_positions(self) -> list[list[float]]:
         """The reported evaluation starts: ``eval.positions``, or the paper's four for the case (Tables II, IV)."""
