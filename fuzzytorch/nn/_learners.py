@@ -24,11 +24,17 @@ def expand_to_learners(value: Tensor, learners: int | None, trailing_shape: tupl
     raise ValueError(f"{name} must have shape {allowed}, got {tuple(value.shape)}")
 
 
+def shared_input(x: Tensor, learners: int | None) -> Tensor:
+    """``x`` with a learner dim: an input ``(N,)`` of a layer with learners becomes ``(1, N)``, one input for every
+    learner (``(1, *, N)`` broadcasts as it is); anything else is returned unchanged."""
+    return x.unsqueeze(0) if learners is not None and x.dim() == 1 else x
+
+
 def view_for_input(param: Tensor, learners: int | None, x: Tensor) -> Tensor:
     """Reshape ``param`` of shape ``(L, *P)`` to ``(L, 1, ..., 1, *P)`` so it broadcasts over ``x``'s batch dims.
 
-    ``x`` has shape ``(L, *, N)``: one singleton dim is inserted for each dim of ``*``.  Without learners,
-    plain broadcasting does and ``param`` is returned as is.
+    ``x`` has shape ``(L, *, N)`` or ``(1, *, N)``: one singleton dim is inserted for each dim of ``*``.  Without
+    learners, plain broadcasting does and ``param`` is returned as is.
     """
     if learners is None:
         return param
@@ -36,13 +42,14 @@ def view_for_input(param: Tensor, learners: int | None, x: Tensor) -> Tensor:
 
 
 def check_input(x: Tensor, learners: int | None, in_features: int, layer: str) -> None:
-    """Raise a clear ``ValueError`` when ``x`` does not have shape ``(L, *, in_features)`` / ``(*, in_features)``."""
+    """Raise a clear ``ValueError`` when ``x`` is not ``(L, *, in_features)``, ``(1, *, in_features)`` or
+    ``(in_features,)`` (with learners) or ``(*, in_features)`` (without)."""
     if x.dim() == 0 or x.shape[-1] != in_features:
         raise ValueError(
             f"{layer} expects inputs whose last dimension is in_features={in_features}, got shape {tuple(x.shape)}"
         )
-    if learners is not None and (x.dim() < 2 or x.shape[0] != learners):
+    if learners is not None and x.dim() > 1 and x.shape[0] not in (1, learners):
         raise ValueError(
             f"{layer} holds learners={learners} systems and expects inputs of shape (learners, *, {in_features}), "
-            f"got {tuple(x.shape)}"
+            f"or (1, *, {in_features}) for inputs shared by every learner (x.unsqueeze(0)), got {tuple(x.shape)}"
         )

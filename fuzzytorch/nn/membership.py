@@ -9,7 +9,7 @@ import torch
 from torch import Tensor, nn
 
 from . import functional as F
-from ._learners import check_input, check_learners, expand_to_learners, view_for_input
+from ._learners import check_input, check_learners, expand_to_learners, shared_input, view_for_input
 
 
 def default_mf_labels(n_mfs: int) -> list[str]:
@@ -43,9 +43,15 @@ class GaussianMF(nn.Module):
             at membership 0.5.  Used when ``centers``/``sigmas`` are not given; default ``(-1, 1)`` for every input.
         centers: explicit centres, shape ``(N, M)`` or ``(L, N, M)``.
         sigmas: explicit widths (> 0), shape ``(N, M)`` or ``(L, N, M)``.
+        center_jitter: each learner's initial centres move by a uniform amount in ``[-j, j]`` times the smallest
+            gap between neighbouring centres of that input (the width for a single set), ``0 <= j < 0.5``, so that
+            the ``L`` systems start apart and the sets keep their order; 0 (default): all start alike.
+        generator: the ``torch.Generator`` of the jitter (drawn on the CPU in float64, so a seed gives the same
+            centres for every dtype and device); default: torch's global one.
 
     Shape:
-        - Input: ``(*, N)``, or ``(L, *, N)`` with learners.
+        - Input: ``(*, N)``, or ``(L, *, N)`` with learners; ``(1, *, N)`` or ``(N,)`` gives the same input to every
+          learner.
         - Output: ``(*, N, M)`` log-memberships, or ``(L, *, N, M)``.
 
     Examples::
@@ -53,6 +59,9 @@ class GaussianMF(nn.Module):
         >>> mf = GaussianMF(2, 3, ranges=[(-1.0, 1.0), (-2.0, 2.0)])
         >>> mf(torch.zeros(5, 2)).shape
         torch.Size([5, 2, 3])
+        >>> ensemble = GaussianMF(2, 3, learners=4, center_jitter=0.2, generator=torch.Generator().manual_seed(0))
+        >>> ensemble(torch.zeros(1, 5, 2)).shape  # one batch, shared by the 4 learners
+        torch.Size([4, 5, 2, 3])
     """
 
     def __init__(
@@ -64,6 +73,8 @@ class GaussianMF(nn.Module):
         ranges: Sequence[tuple[float, float]] | None = None,
         centers: Tensor | Sequence | None = None,
         sigmas: Tensor | Sequence | None = None,
+        center_jitter: float = 0.0,
+        generator: torch.Generator | None = None,
         device: torch.device | str | None = None,
         dtype: torch.dtype | None = None,
     ) -> None:
@@ -73,6 +84,9 @@ class GaussianMF(nn.Module):
         if not isinstance(n_mfs, int) or n_mfs < 1:
             raise ValueError(f"n_mfs must be an integer >= 1, got {n_mfs!r}")
         check_learners(learners)
+        if not (isinstance(center_jitter, int | float) and 0.0 <= center_jitter < 0.5):
+            raise ValueError(f"center_jitter must be in [0, 0.5) (a fraction of the gap between centres), got "
+                             f"{center_jitter!r}")
         self.in_features = in_features
         self.n_mfs = n_mfs
         self.learners = learners
@@ -86,8 +100,11 @@ class GaussianMF(nn.Module):
             if not bool((init_sigmas > 0).all()):
                 raise ValueError("sigmas must all be > 0")
         shape = (in_features, n_mfs)
-        init_centers = expand_to_learners(init_centers, learners, shape, "centers").to(**factory)
-        init_sigmas = expand_to_learners(init_sigmas, learners, shape, "sigmas").to(**factory)
+        init_centers = expand_to_learners(init_centers, learners, shape, "centers")
+        init_sigmas = expand_to_learners(init_sigmas, learners, shape, "sigmas")
+        if center_jitter > 0:
+            init_centers = _jittered(init_centers, init_sigmas, center_jitter, generator)
+        init_centers, init_sigmas = init_centers.to(**factory), init_sigmas.to(**factory)
         # Kept (not saved in state_dict) so that reset_parameters() can restore the constructor's values.
         self.register_buffer("_initial_centers", init_centers, persistent=False)
         self.register_buffer("_initial_sigmas", init_sigmas, persistent=False)
@@ -130,6 +147,7 @@ class GaussianMF(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         """Log-memberships ``-((x - m) / s)^2`` of every input in every set, shape ``(..., N, M)``."""
         check_input(x, self.learners, self.in_features, type(self).__name__)
+        x = shared_input(x, self.learners)
         centers = view_for_input(self.centers, self.learners, x)
         sigmas = view_for_input(self.sigmas, self.learners, x)
         return F.gaussian_log_memberships(x, centers, sigmas)  # log of eq. (10)
@@ -141,3 +159,15 @@ class GaussianMF(nn.Module):
     def extra_repr(self) -> str:
         learners = f", learners={self.learners}" if self.learners is not None else ""
         return f"in_features={self.in_features}, n_mfs={self.n_mfs}{learners}"
+
+
+def _jittered(centers: Tensor, sigmas: Tensor, jitter: float, generator: torch.Generator | None) -> Tensor:
+    """``centers`` ``(*, N, M)`` each moved by ``U(-jitter, jitter)`` times its input's smallest gap between
+    neighbouring centres (its width when ``M == 1``): with ``jitter < 0.5`` no two sets swap."""
+    centers = centers.detach().cpu().double()
+    if centers.shape[-1] > 1:
+        gap = centers.sort(-1).values.diff(dim=-1).min(-1, keepdim=True).values
+    else:
+        gap = sigmas.detach().cpu().double().abs()
+    noise = torch.rand(centers.shape, generator=generator, dtype=torch.float64) * 2 - 1
+    return centers + jitter * gap * noise

@@ -9,6 +9,21 @@ from torch import Tensor, nn
 
 from . import functional as F
 
+# The default cap on a grid's rules: a grid grows as n_mfs ** in_features (6 inputs x 5 sets: 15,625 rules; 8 x 20:
+# 2.56e10, more memory than a machine has), and every rule costs memory and time in every call.
+MAX_RULES = 4096
+
+
+def check_rule_count(in_features: int, n_mfs: int, max_rules: int | None) -> None:
+    """Raise a ``ValueError`` that names ``max_rules`` when ``n_mfs ** in_features`` exceeds it (None: no cap)."""
+    if max_rules is not None and (not isinstance(max_rules, int) or max_rules < 1):
+        raise ValueError(f"max_rules must be an integer >= 1 or None, got {max_rules!r}")
+    rules = n_mfs**in_features
+    if max_rules is not None and rules > max_rules:
+        raise ValueError(f"a grid of {in_features} inputs with {n_mfs} sets each has {rules:,} rules ({n_mfs}**"
+                         f"{in_features}), more than max_rules={max_rules:,}; pass max_rules={rules} (or None) to "
+                         "build it anyway (memory and time grow with the rules), or use fewer sets or inputs")
+
 
 class GridRuleBase(nn.Module):
     r"""All ``M ** N`` rules that pick one of ``M`` sets on each of ``N`` inputs (the paper's Fig. 2).
@@ -26,6 +41,11 @@ class GridRuleBase(nn.Module):
     (:func:`fuzzytorch.nn.functional.grid_log_firing`), never a Python loop over rules, which gives the same
     numbers as gathering by the table and compiles to loops that vectorise over the batch.
 
+    Args:
+        in_features: number of inputs ``N``.
+        n_mfs: sets per input ``M``.
+        max_rules: refuse (``ValueError``) a grid of more rules than this (default :data:`MAX_RULES`; None: no cap).
+
     Shape:
         - Input: log-memberships ``(*, N, M)``.
         - Output: ``(*, R)`` with ``R = M ** N``.
@@ -34,12 +54,13 @@ class GridRuleBase(nn.Module):
     rule_index: Tensor
     input_index: Tensor
 
-    def __init__(self, in_features: int, n_mfs: int) -> None:
+    def __init__(self, in_features: int, n_mfs: int, max_rules: int | None = MAX_RULES) -> None:
         super().__init__()
         if not isinstance(in_features, int) or in_features < 1:
             raise ValueError(f"in_features must be an integer >= 1, got {in_features!r}")
         if not isinstance(n_mfs, int) or n_mfs < 1:
             raise ValueError(f"n_mfs must be an integer >= 1, got {n_mfs!r}")
+        check_rule_count(in_features, n_mfs, max_rules)
         self.in_features = in_features
         self.n_mfs = n_mfs
         table = list(itertools.product(range(n_mfs), repeat=in_features))

@@ -10,9 +10,9 @@ import torch
 from torch import Tensor, nn
 
 from . import functional as F
-from ._learners import check_input, check_learners, expand_to_learners, view_for_input
+from ._learners import check_input, check_learners, expand_to_learners, shared_input, view_for_input
 from .membership import GaussianMF, default_mf_labels
-from .rules import GridRuleBase
+from .rules import MAX_RULES, GridRuleBase, check_rule_count
 
 
 class TSK(nn.Module):
@@ -34,12 +34,17 @@ class TSK(nn.Module):
         order: 0 (constant consequents) or 1 (linear consequents).
         learners: number of independent systems ``L``, or ``None`` for one system and no leading dim.
         ranges, centers, sigmas: initial sets, see :class:`GaussianMF`.
+        center_jitter, generator: a seeded per-learner start, see :class:`GaussianMF` (each learner's centres
+            moved apart, e.g. ``center_jitter=0.2, generator=torch.Generator().manual_seed(0)``).
         consequents: initial consequents, shape ``(R, out)`` (order 0) or ``(R, out, N + 1)`` (order 1), with
             or without the leading ``L``; zeros by default.
         input_names, output_names: names used by :meth:`decision_table` and ``print``.
+        max_rules: refuse a grid of more than this many rules (default 4096; None: no cap), before anything is
+            allocated: ``M ** N`` grows fast (6 inputs × 5 sets: 15,625 rules).
 
     Shape:
-        - Input: ``(*, N)``, or ``(L, *, N)`` with learners.
+        - Input: ``(*, N)``, or ``(L, *, N)`` with learners; ``(1, *, N)`` or ``(N,)`` gives the same input to every
+          learner.
         - Output: ``(*, out_features)``, or ``(L, *, out_features)``.
 
     Examples::
@@ -49,6 +54,8 @@ class TSK(nn.Module):
         torch.Size([4, 1])
         >>> seeds = TSK(2, 1, n_mfs=3, learners=32)
         >>> seeds(torch.randn(32, 10, 2)).shape
+        torch.Size([32, 10, 1])
+        >>> seeds(torch.randn(1, 10, 2)).shape  # one batch for all 32
         torch.Size([32, 10, 1])
     """
 
@@ -66,6 +73,9 @@ class TSK(nn.Module):
         consequents: Tensor | Sequence | None = None,
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
+        center_jitter: float = 0.0,
+        generator: torch.Generator | None = None,
+        max_rules: int | None = MAX_RULES,
         device: torch.device | str | None = None,
         dtype: torch.dtype | None = None,
     ) -> None:
@@ -75,15 +85,17 @@ class TSK(nn.Module):
         if order not in (0, 1):
             raise ValueError(f"order must be 0 (zero-order TSK) or 1 (first-order TSK), got {order!r}")
         check_learners(learners)
+        if isinstance(in_features, int) and isinstance(n_mfs, int):
+            check_rule_count(in_features, n_mfs, max_rules)  # before any set or rule is built
         self.in_features = in_features
         self.out_features = out_features
         self.order = order
         self.learners = learners
         self.antecedent = GaussianMF(
             in_features, n_mfs, learners=learners, ranges=ranges, centers=centers, sigmas=sigmas,
-            device=device, dtype=dtype,
+            center_jitter=center_jitter, generator=generator, device=device, dtype=dtype,
         )
-        self.rules = GridRuleBase(in_features, n_mfs).to(device)
+        self.rules = GridRuleBase(in_features, n_mfs, max_rules=max_rules).to(device)
         self.input_names = list(input_names) if input_names is not None else [f"x{i + 1}" for i in range(in_features)]
         self.output_names = (
             list(output_names) if output_names is not None else (["y"] if out_features == 1 else
@@ -121,7 +133,7 @@ class TSK(nn.Module):
 
     def firing_strengths(self, x: Tensor) -> Tensor:
         """Normalised firing strengths ``w_bar`` of eq. (12), shape ``(..., R)``."""
-        return self.rules.normalized(self.antecedent(x))
+        return self.rules.normalized(self.antecedent(x))  # the antecedent checks and shares x
 
     def _parameters_for(self, x: Tensor, params: Mapping[str, Tensor] | None) -> tuple[Tensor, Tensor, Tensor]:
         own = {"antecedent.centers": self.antecedent.centers, "antecedent.sigmas": self.antecedent.sigmas,
@@ -133,6 +145,7 @@ class TSK(nn.Module):
     def forward(self, x: Tensor, return_firing: bool = False) -> Tensor | tuple[Tensor, Tensor]:
         """The crisp output of eq. (14) (and, on request, the normalised firing strengths)."""
         check_input(x, self.learners, self.in_features, type(self).__name__)
+        x = shared_input(x, self.learners)
         centers, sigmas, consequents = self._parameters_for(x, None)
         out = F.tsk(x, centers, sigmas, consequents, self.order)  # eqs. (10)-(14)
         return (out, F.tsk_firing(x, centers, sigmas)) if return_firing else out
@@ -153,6 +166,7 @@ class TSK(nn.Module):
             input per learner (``x`` ``(L, N)``) that is exactly the parameter's shape, each learner's own gradient.
         """
         check_input(x, self.learners, self.in_features, type(self).__name__)
+        x = shared_input(x, self.learners)
         if self.out_features != 1:
             raise ValueError(f"output_and_gradients needs out_features=1, this TSK has {self.out_features}")
         out = F.tsk_output_and_gradients(x, *self._parameters_for(x, params), self.order)
@@ -218,11 +232,12 @@ class DecisionTable:
             pairs = zip(self.input_names, combination, strict=True)
             premise = " AND ".join(f"{name} is {label}" for name, label in pairs)
             if self.order == 0:
-                consequent = f"{grid[rule].item():.{precision}f}"
-            else:
-                coefficients = zip(grid[rule, :-1].tolist(), self.input_names, strict=True)
-                terms = [f"{c:.{precision}f}*{name}" for c, name in coefficients]
-                consequent = " + ".join([*terms, f"{grid[rule, -1].item():.{precision}f}"])
+                consequent = _number(grid[rule].item(), precision)
+            else:  # a·x + b, each sign written once: "0.5000*x1 - 0.4697*x2 + 0.1000"
+                *slopes, bias = grid[rule].tolist()
+                terms = [f"{_number(c, precision)}*{name}" for c, name in zip(slopes, self.input_names, strict=True)]
+                terms.append(_number(bias, precision))
+                consequent = terms[0] + "".join(f" - {t[1:]}" if t.startswith("-") else f" + {t}" for t in terms[1:])
             lines.append(f"IF {premise} THEN {self.output_name} = {consequent}")
         return lines
 
@@ -234,7 +249,7 @@ class DecisionTable:
         header = f"| {self.input_names[0]} \\ {self.input_names[1]} | " + " | ".join(cols) + " |"
         sep = "|---|" + "---|" * len(cols)
         body = [
-            f"| {rows[i]} | " + " | ".join(f"{v:.{precision}f}" for v in self.values[i].tolist()) + " |"
+            f"| {rows[i]} | " + " | ".join(_number(v, precision) for v in self.values[i].tolist()) + " |"
             for i in range(len(rows))
         ]
         return "\n".join([header, sep, *body])
@@ -247,6 +262,12 @@ class DecisionTable:
         width = max(len(corner), *(len(r) for r in rows))
         lines = [corner.ljust(width) + "".join(f"{c:>10}" for c in cols)]
         for i, label in enumerate(rows):
-            lines.append(label.ljust(width) + "".join(f"{v:>10.4f}" for v in self.values[i].tolist()))
+            lines.append(label.ljust(width) + "".join(f"{_number(v, 4):>10}" for v in self.values[i].tolist()))
         return "\n".join(lines)
+
+
+def _number(value: float, precision: int) -> str:
+    """``value`` with ``precision`` decimals, never as ``-0.0000``."""
+    text = f"{value:.{precision}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
 
