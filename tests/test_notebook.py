@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import nbclient  # in the [dev] extra, so this test runs everywhere the tests do
 import nbformat
-import pytest
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "reproduce_paper.ipynb"
 
@@ -20,7 +20,6 @@ def test_notebook_is_saved_without_outputs():
 
 
 def test_notebook_runs_and_shows_the_report(tmp_path):
-    nbclient = pytest.importorskip("nbclient")
     nb = nbformat.read(NOTEBOOK, as_version=4)
     parameters = next(c for c in nb.cells if "parameters" in c.metadata.get("tags", []))
     assert "SWEEP_DIR = None" in parameters.source
