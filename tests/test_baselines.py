@@ -17,8 +17,8 @@ from fuzzytorch.agents.qlearning import bin_index, inner_edges
 from fuzzytorch.training import Trainer, run, to_config
 
 F64 = torch.float64
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
-               "evaluation", "diverged"}
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
+               "compile_time_s", "steps", "evaluation", "diverged"}
 
 
 def obs(*rows: tuple[float, float]) -> torch.Tensor:
@@ -311,6 +311,7 @@ def test_train_py_trains_the_baseline_and_writes_results(tmp_path, method, small
     assert set(results) == RESULT_KEYS
     assert (results["game"], results["method"], results["seed"], results["learners"], results["episodes"]) == (
         "case1", method, 0, 2, 3)
+    assert (results["status"], results["completed_episodes"]) == ("finished", 3)
     assert results["steps"] > 0 and results["learning_time_s"] > 0 and results["diverged"] == []
     learned = [r for r in results["evaluation"] if r["pursuer"] == "learned"]
     assert len(learned) == 8 and {r["controller"] for r in learned} == {"final", "best"}

@@ -205,8 +205,8 @@ def test_a_composed_config_that_would_stretch_the_schedule_is_refused(paused, tm
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize(("kind", "override", "problem"), [
-    ("missing", None, "no such file"), ("truncated", None, "is truncated or damaged"),
+@pytest.mark.parametrize(("kind", "override", "problem"), [  # the others: in-process, above
+    ("truncated", None, "is truncated or damaged"),
     (None, "game=case2", "is a checkpoint of game=case1, not game=case2")])
 def test_train_py_exits_2_with_one_line_on_a_bad_resume(tmp_path, paused, kind, override, problem):
     path = _bad_file(kind, tmp_path, paused / "last.pt") if kind else paused / "last.pt"
@@ -410,7 +410,7 @@ def test_a_run_directory_in_use_is_refused(tmp_path):
 
 def test_train_py_refuses_a_second_run_in_a_run_directory(tmp_path):
     out = tmp_path / "run"
-    assert run_train_py(["method=classical", f"hydra.run.dir={out}"], cwd=tmp_path).returncode == 0
+    run(compose(["method=classical"]), out)
     proc = run_train_py(["method=classical", "seed=3", f"hydra.run.dir={out}"], cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stdout + proc.stderr
     assert f"refused: {out} already holds another run" in proc.stdout + proc.stderr
@@ -426,3 +426,27 @@ def test_results_arrays_are_exact_copies_after_resume(paused, tmp_path):
     played = before["lengths"] > 0
     for name in before:
         np.testing.assert_array_equal(after[name].numpy()[played.numpy()], before[name].numpy()[played.numpy()])
+
+
+@pytest.mark.slow
+def test_a_training_killed_at_any_moment_resumes_to_the_uninterrupted_result(tmp_path):
+    """kill -9 of train.py while it checkpoints every episode, then the printed resume command: no work is lost
+    beyond the last checkpoint, and the result is the uninterrupted run's."""
+    args = ["train.episodes=12", "learners=2", "game.max_steps=100", "train.checkpoint_every=1", "eval.every=3",
+            "train.progress=false"]
+    straight = run(compose(args), tmp_path / "straight")
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *args, f"hydra.run.dir={out}"], cwd=tmp_path,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not (out / "last.pt").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(random.Random(1).uniform(0.2, 1.0))
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = read_checkpoint(out / "last.pt")["trainer"]["logged_upto"]
+    assert 1 <= done < 12 and not (out / "results.json").exists()  # killed in the middle
+    proc = run_train_py([f"resume={out / 'last.pt'}", f"hydra.run.dir={out}"], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert _without_times(read_results(out)) == _without_times(straight)

@@ -36,16 +36,6 @@ def test_without_a_terminal_a_progress_line_every_n_episodes_replaces_the_bar(tm
         assert re.search(r"; \d+ steps/s; \d+ s left$", line), line
 
 
-def test_progress_lines_and_the_engine_log_reach_the_console_and_train_log(tmp_path):
-    out = tmp_path / "run"
-    proc = run_train_py(["train.episodes=3", "game.max_steps=100", f"hydra.run.dir={out}"], cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    log_file = (out / "train.log").read_text()
-    for text in (proc.stdout, log_file):
-        assert "engine: 1 learners × up to 300 ticks would take" in text  # what it decided about compiling
-        assert "episode 3/3: capture rate" in text
-
-
 def test_the_compile_is_announced_before_it_starts_and_kept_out_of_the_learning_time(tmp_path, caplog, monkeypatch):
     def slow_compile(function, **kwargs):  # stands in for torch.compile: the first call takes 1.5 s longer
         calls = []

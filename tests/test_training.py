@@ -40,6 +40,10 @@ def test_train_py_end_to_end(tmp_path):
     assert classical == {k: [v] for k, v in TABLE_II.items()}
     assert (out / "last.pt").exists() and (out / "best.pt").exists()
     assert "classical" in proc.stdout and "paper qlfis" in proc.stdout  # the summary table
+    log_file = (out / "train.log").read_text()
+    for text in (proc.stdout, log_file):  # the console and Hydra's log file, without a terminal
+        assert "engine: 2 learners × up to 3000 ticks would take" in text  # what it decided about compiling
+        assert "episode 5/5: capture rate" in text  # progress lines instead of the bar
 
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 

@@ -7,7 +7,7 @@ import re
 import typing
 
 import pytest
-from conftest import compose
+from conftest import ROOT, compose
 
 from fuzzytorch.agents import METHODS
 from fuzzytorch.training import run, to_config
@@ -19,8 +19,9 @@ def _float_fields(schema: type) -> list[str]:
     return [f.name for f in dataclasses.fields(schema) if hints[f.name] is float]
 
 
+CONF_METHODS = sorted(p.stem for p in (ROOT / "conf" / "method").glob("*.yaml"))  # not those tests register
 FLOAT_KEYS = [
-    *([f"method={name}", f"method.{key}"] for name, method in METHODS.items() for key in _float_fields(method.schema)),
+    *([f"method={name}", f"method.{key}"] for name in CONF_METHODS for key in _float_fields(METHODS[name].schema)),
     *(["method=qlfis", f"game.{key}"] for key in _float_fields(GameConfig)),
     *(["method=qlfis", f"train.{key}"] for key in _float_fields(TrainConfig)),
 ]
