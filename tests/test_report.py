@@ -242,3 +242,22 @@ def test_runs_that_did_not_finish_are_listed_and_never_pooled(sweep, tmp_path):
     runs = report.collect(partial)
     with pytest.raises(ValueError, match=r"only finished runs can be pooled; not finished: .*paused \(paused after 1"):
         report.pooled(runs, ("learned", "classical"), "final")
+
+
+def test_a_run_without_periodic_evaluation_is_reported_with_its_final_controller(tmp_path):
+    run(compose(["game=case1", "method=qlfis", *TINY, "eval.every=0"]), tmp_path / "sweep" / "0")
+    text = write_report(tmp_path / "sweep", tmp_path / "out").read_text()
+    final = row(table_after(text, "### Case 1 (Table II)"), "QLFIS (proposed)", "ours, final")
+    assert final[6].endswith("/8")
+    assert not [r for r in table_after(text, "### Case 1 (Table II)") if r[1] == "ours, best"]
+    assert "The run kept no best controller (`eval.every=0`): its final one is shown." in text
+    rows = table_after(text, "### Case 1, QLFIS (proposed), pursuer (Table I)")
+    header = text.split("### Case 1, QLFIS (proposed), pursuer (Table I)")[1].split("\n| ")[1]
+    assert "N (final)" in header and "(best)" not in header
+    values = load_trainer(tmp_path / "sweep" / "0" / "last.pt").agents["pursuer"].actor
+    ref = median_learner(report.collect(tmp_path / "sweep"), "pursuer", "final")
+    np.testing.assert_allclose(np.array([[float(c) for c in r[1:4]] for r in rows]),
+                               values.decision_table(ref.index).values.numpy(), atol=5e-5)
+    assert "no `best.pt`" not in text  # not a problem: there is none to read
+    assert (tmp_path / "out" / "mfs_case1_qlfis_pursuer.png").exists()
+    assert "final controllers (the run kept no best ones)" in text

@@ -119,7 +119,12 @@ class _Report:
         ref = median_learner(group, role)
         if ref is None:
             return None, None, None
-        return ref, self.checkpoints.trainer(ref.run, "best"), self.checkpoints.trainer(ref.run, "last")
+        best = self.checkpoints.trainer(ref.run, "best") if ref.run.has_best else None  # eval.every=0: none
+        return ref, best, self.checkpoints.trainer(ref.run, "last")
+
+    @staticmethod
+    def _no_best(ref: LearnerRef) -> str:
+        return "" if ref.run.has_best else " The run kept no best controller (`eval.every=0`): its final one is shown."
 
     def _fuzzy_groups(self) -> list[tuple[int, str, str]]:
         out = []
@@ -138,7 +143,8 @@ class _Report:
         found = False
         for case, method, role in self._fuzzy_groups():
             ref, best, final = self._median_trainers(case, method, role)
-            actor = fuzzy_actor(best, role) if best is not None else None
+            shown = best if ref is not None and ref.run.has_best else final
+            actor = fuzzy_actor(shown, role) if shown is not None else None
             if actor is None:
                 continue
             found = True
@@ -146,9 +152,10 @@ class _Report:
             if method != "qlfis":
                 paper_name, reference = None, None
             heading = f"### Case {case}, {method_label(method)}, {role}" + (f" ({paper_name})" if paper_name else "")
-            final_actor = fuzzy_actor(final, role) if final is not None else None
-            parts.append(f"{heading}\n\nMedian learner: learner {ref.index} of run `{self._where(ref.run)}`.\n\n"
-                         f"{table_decision(actor, final_actor, ref.index, reference)}")
+            final_actor = fuzzy_actor(final, role) if final is not None and shown is not final else None
+            table = table_decision(actor, final_actor, ref.index, reference, first="best" if shown is best else "final")
+            parts.append(f"{heading}\n\nMedian learner: learner {ref.index} of run `{self._where(ref.run)}`."
+                         f"{self._no_best(ref)}\n\n{table}")
         if not found:
             parts.append("_No fuzzy controllers with checkpoints in this sweep._")
         return "\n\n".join(parts)
@@ -158,18 +165,21 @@ class _Report:
         found = False
         for case, method, role in self._fuzzy_groups():
             ref, best, final = self._median_trainers(case, method, role)
-            actor = fuzzy_actor(best, role) if best is not None else None
+            shown = best if ref is not None and ref.run.has_best else final
+            actor = fuzzy_actor(shown, role) if shown is not None else None
             if actor is None:
                 continue
             found = True
             figure = paper.MF_FIGURES.get((case, role)) if method == "qlfis" else None
+            layers = ("best controller (solid), final controller (dotted, where it differs from the best)"
+                      if shown is best else "final controller (solid; the run kept no best one)")
             caption = (f"Case {case}, {method_label(method)}, {role}: input sets of the median learner "
-                       f"(learner {ref.index}), initial (dashed), best controller (solid), final controller (dotted, "
-                       "where it differs from the best)" + (f"; the paper's {figure}" if figure else ""))
+                       f"(learner {ref.index}), initial (dashed), {layers}" + (f"; the paper's {figure}" if figure
+                                                                               else ""))
             title = f"Case {case}, {method_label(method)}, {role}, learner {ref.index}"
-            path = figure_memberships(actor, initial_actor(best, role), ref.index, title,
+            path = figure_memberships(actor, initial_actor(shown, role), ref.index, title,
                                       self.out / f"mfs_case{case}_{method}_{role}.png",
-                                      final=fuzzy_actor(final, role) if final is not None else None)
+                                      final=fuzzy_actor(final, role) if final is not None and shown is best else None)
             parts.append(self._image(path, caption))
         if not found:
             parts.append("_No fuzzy controllers with checkpoints in this sweep._")
@@ -187,7 +197,8 @@ class _Report:
                 if not roles:
                     continue
                 ref = median_learner(group, roles[0])
-                trainer = self.checkpoints.trainer(ref.run, "best") if ref is not None else None
+                kind = "best" if ref is not None and ref.run.has_best else "last"  # eval.every=0: the final one
+                trainer = self.checkpoints.trainer(ref.run, kind) if ref is not None else None
                 if trainer is None:
                     continue
                 found = True
@@ -203,6 +214,7 @@ class _Report:
                 caption = (f"Case {case}, {method_label(method)}: {PAIRING_LABELS[pairing]} (solid, learner "
                            f"{ref.index}) and the classical pair (dotted)")
                 caption += f"; the paper's {figure}" if figure else ""
+                caption += "" if kind == "best" else "; final controllers (the run kept no best ones)"
                 title = f"Case {case}, {method_label(method)}, learner {ref.index}: learned (solid), classical (dotted)"
                 path = figure_paths(learned, c_paths, steps, c_steps, starts, title,
                                     self.out / f"paths_case{case}_{method}.png")
@@ -231,6 +243,8 @@ class _Report:
                 for controller, kind in (("final", "last"), ("best", "best")):
                     per_car: dict[str, dict[Start, list[float]]] = {}
                     for run in group:
+                        if kind == "best" and not run.has_best:
+                            continue
                         trainer = self.checkpoints.trainer(run, kind)
                         if trainer is None:
                             continue

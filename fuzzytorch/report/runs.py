@@ -78,6 +78,12 @@ class RunSummary:
         finished, and :meth:`describe_status` says it was not recorded."""
         return self.status in ("finished", None)
 
+    @property
+    def has_best(self) -> bool:
+        """Whether the run kept best controllers (periodic evaluation, ``eval.every > 0``): ``best`` rows, a
+        ``best.pt``."""
+        return any(r["controller"] == "best" and "learned" in (r["pursuer"], r["evader"]) for r in self.evaluation)
+
     def describe_status(self) -> str:
         """``finished``, or e.g. ``paused after 100 of 1000 episodes``."""
         if self.status is None:

@@ -163,9 +163,13 @@ def table_learning_time(runs: Sequence[RunSummary]) -> str:
     return markdown_table(header, rows)
 
 
-def table_decision(best: TSK, final: TSK | None, learner: int, paper: list[list[float]] | None = None) -> str:
-    """A learner's decision table (best controller, final controller) beside the paper's, in Table I's layout."""
-    tables = [("best", best.decision_table(learner))]
+def table_decision(best: TSK, final: TSK | None, learner: int, paper: list[list[float]] | None = None,
+                   first: str = "best") -> str:
+    """A learner's decision table (best controller, final controller) beside the paper's, in Table I's layout.
+
+    ``first`` names the first controller's columns (``"final"`` for a run that kept no best controller, passed as
+    ``best`` with ``final=None``)."""
+    tables = [(first, best.decision_table(learner))]
     if final is not None:
         tables.append(("final", final.decision_table(learner)))
     first = tables[0][1]
