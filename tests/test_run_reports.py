@@ -90,3 +90,14 @@ def test_train_py_refuses_too_many_learners_in_one_line(tmp_path):
     proc = run_train_py(["learners=1048576", f"hydra.run.dir={tmp_path / 'out'}"], cwd=tmp_path, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stdout + proc.stderr
     assert "refused: learners=1048576 with train.episodes=1000 needs about" in proc.stdout + proc.stderr
+
+
+def test_a_resumed_run_decides_about_compiling_on_the_episodes_left():
+    cfg = to_config(compose(["learners=1", "train.episodes=1000"]))
+    trainer = Trainer(cfg)
+    assert trainer.engine.compiled  # 1000 episodes of one learner repay a compile
+    state = trainer.state_dict()
+    state["counters"]["episode"] = torch.tensor([999])  # 2 episodes left: not worth 20 s
+    resumed = Trainer(cfg)
+    resumed.load_state_dict(state)
+    assert not resumed.engine.compiled

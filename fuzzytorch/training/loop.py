@@ -151,12 +151,16 @@ class Trainer:
         # The return logged is the pursuer's (eq. (37)) unless only the evader learns.
         self.return_sign = -1.0 if self.learning == ["evader"] else 1.0
         self.tick_function = Tick(self.game, self.agents, self.return_sign)
-        budget = (cfg.train.stop_after or E) * self.game.max_steps  # ticks, at most
-        self.engine = Engine(self.tick_function, L, cfg.train.chunk, cfg.train.compile, work_ticks=budget)
+        self.engine = self._engine(done=0)
         for role in self.learning:
             self._begin_episodes(role, torch.ones(L, dtype=torch.bool, device=self.device))
 
     # ------------------------------------------------------------------ helpers
+    def _engine(self, done: int) -> Engine:
+        """The engine for the episodes left after ``done`` (its automatic compile decision weighs that work)."""
+        left = max((self.cfg.train.stop_after or self.E) - done, 0) * self.game.max_steps  # ticks, at most
+        return Engine(self.tick_function, self.L, self.cfg.train.chunk, self.cfg.train.compile, work_ticks=left)
+
     def _starts_for(self, episode: Tensor) -> Tensor:
         """Each learner's evader start for ``episode``: drawn from the 64 training starts by its own key."""
         index = rng.randint(self.keys, rng.EVADER_START, episode, self.starts.shape[0])
@@ -461,6 +465,8 @@ class Trainer:
         torch.set_rng_state(state["rng"]["torch"])
         if not torch.equal(state["rng"]["keys"].to(self.keys.device), self.keys):
             raise ValueError("the checkpoint was written by a run with another seed or number of learners")
+        if self.cfg.train.compile is None:  # decide again, on the work that is left
+            self.engine = self._engine(done=self.completed_episodes())
 
 
 def _clone(state: dict[str, Tensor]) -> dict[str, Tensor]:
