@@ -2,8 +2,8 @@
 
 from fuzzytorch.training.checkpoint import CheckpointError, load_trainer, read_checkpoint, resume_config
 from fuzzytorch.training.config import Config, register_configs, to_config
-from fuzzytorch.training.loop import AllLearnersDiverged, Trainer
-from fuzzytorch.training.run import RunRefused, run
+from fuzzytorch.training.loop import AllLearnersDiverged, Trainer, TrainingInterrupted
+from fuzzytorch.training.run import RunRefused, run, run_command
 
-__all__ = ["AllLearnersDiverged", "CheckpointError", "Config", "RunRefused", "Trainer", "load_trainer",
-           "read_checkpoint", "register_configs", "resume_config", "run", "to_config"]
+__all__ = ["AllLearnersDiverged", "CheckpointError", "Config", "RunRefused", "Trainer", "TrainingInterrupted",
+           "load_trainer", "read_checkpoint", "register_configs", "resume_config", "run", "run_command", "to_config"]

@@ -27,13 +27,15 @@ import torch
 
 from fuzzytorch import paper
 from fuzzytorch.training.checkpoint import (
+    CheckpointError,
     check_resumable,
     checkpoint_payload,
     load_training_state,
     read_checkpoint,
+    resume_config,
     save_checkpoint,
 )
-from fuzzytorch.training.config import Config, to_config
+from fuzzytorch.training.config import Config, command_line_overrides, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, Trainer, TrainingInterrupted, estimate_memory
 from fuzzytorch.training.stats import format_times
 from fuzzytorch.training.tensorboard import TensorBoardLogger
@@ -41,8 +43,8 @@ from fuzzytorch.training.tensorboard import TensorBoardLogger
 log = logging.getLogger("fuzzytorch")
 
 # How a run ended, as results.json's "status" says: every learner played its episodes; stopped at episode ends
-# (train.stop_after, Ctrl-C, SIGTERM) and resumable; stopped at once (a second Ctrl-C), resumable from its last
-# checkpoint, not evaluated; every learner diverged.
+# (train.stop_after, Ctrl-C, SIGTERM) and resumable; stopped mid-episode (a second Ctrl-C), resumable exactly but
+# not evaluated; every learner diverged.
 STATUSES = ("finished", "paused", "interrupted", "diverged")
 # What a run writes into its directory (Hydra's own .hydra/ and train.log are not the run's).
 RUN_FILES = ("results.json", "last.pt", "best.pt", "tensorboard")
@@ -61,7 +63,8 @@ def run(cfg: Any, out_dir: str | os.PathLike) -> dict:
     :func:`~fuzzytorch.training.checkpoint.resume_config`); ``out_dir`` may be the checkpoint's own directory, so
     that its TensorBoard curves go on in one piece.  Returns the content of ``results.json``; raises
     :class:`~fuzzytorch.training.loop.AllLearnersDiverged` (after writing everything) when every learner diverged,
-    and ``KeyboardInterrupt`` (after writing the checkpoint) on a second Ctrl-C.
+    and :class:`~fuzzytorch.training.loop.TrainingInterrupted` (after writing the checkpoint and results) on a
+    second Ctrl-C.
     """
     cfg = to_config(cfg)
     payload = None
@@ -78,6 +81,38 @@ def run(cfg: Any, out_dir: str | os.PathLike) -> dict:
             log.info("resumed from %s at episode %d of %d", cfg.resume, trainer.completed_episodes(),
                      cfg.train.episodes)
         return _train_and_report(trainer, out)
+
+
+def run_command(cfg: Any, out_dir: str | os.PathLike) -> int:
+    """What ``train.py`` does with Hydra's composed ``cfg``: validate it (or, with ``resume=``, build the
+    checkpoint's own configuration with this command line's settings on top), :func:`run` it, and turn every
+    refusal into one log line.  Returns the exit code: 0 done (finished or paused), 1 every learner diverged,
+    2 refused before anything ran, 130 stopped at once."""
+    try:  # a bad value or a bad checkpoint fails here, in one line that names it
+        config = resume_config(cfg.resume, command_line_overrides(cfg)) if cfg.resume else to_config(cfg)
+    except CheckpointError as error:
+        log.error("cannot resume: %s", error)
+        return 2
+    except ValueError as error:
+        log.error("invalid configuration: %s", error)
+        return 2
+    try:
+        run(config, out_dir)
+    except CheckpointError as error:
+        log.error("cannot resume: %s", error)
+        return 2
+    except RunRefused as error:
+        log.error("refused: %s", error)
+        return 2
+    except AllLearnersDiverged as error:  # checkpoints and results are written; say why, without a traceback
+        log.error("%s", error)
+        return 1
+    except TrainingInterrupted:  # the checkpoint and results are written, the command to continue printed
+        return 130
+    except KeyboardInterrupt:
+        log.error("stopped at once; the last checkpoint written before is whole: %s", resume_command(out_dir))
+        return 130
+    return 0
 
 
 def _train_and_report(trainer: Trainer, out: Path) -> dict:
@@ -316,6 +351,8 @@ def _graceful_interrupt(trainer: Trainer) -> Iterator[None]:
 
 def build_results(trainer: Trainer, status: str = "finished") -> dict:
     """The content of ``results.json`` (schema in the README); an ``"interrupted"`` run is not evaluated."""
+    if status not in STATUSES:
+        raise ValueError(f"status must be one of {list(STATUSES)}, got {status!r}")
     cfg = trainer.cfg
     positions = [list(map(float, p)) for p in cfg.evaluation_positions()]
     rows = []
