@@ -17,8 +17,8 @@ from fuzzytorch.agents.qlearning import bin_index, inner_edges
 from fuzzytorch.training import Trainer, run, to_config
 
 F64 = torch.float64
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
-               "evaluation", "diverged"}
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
+               "compile_time_s", "steps", "evaluation", "diverged"}
 
 
 def obs(*rows: tuple[float, float]) -> torch.Tensor:
@@ -155,7 +155,7 @@ def test_epsilon_greedy_draws_are_a_function_of_keys_and_steps():
     batch = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5)
     single = QLearningAgent(QLearningConfig(epsilon=1.0), 1, rng.learner_keys(5, 1), max_steer=0.5, episodes=5)
     evader = QLearningAgent(QLearningConfig(epsilon=1.0), 4, keys, max_steer=0.5, episodes=5,
-                            stream=rng.EXPLORATION + 100)
+                            stream=rng.role_stream("evader"))
     for agent in (batch, single, evader):
         start(agent, 3)
     a_batch, a_single, a_evader = [], [], []
@@ -311,6 +311,7 @@ def test_train_py_trains_the_baseline_and_writes_results(tmp_path, method, small
     assert set(results) == RESULT_KEYS
     assert (results["game"], results["method"], results["seed"], results["learners"], results["episodes"]) == (
         "case1", method, 0, 2, 3)
+    assert (results["status"], results["completed_episodes"]) == ("finished", 3)
     assert results["steps"] > 0 and results["learning_time_s"] > 0 and results["diverged"] == []
     learned = [r for r in results["evaluation"] if r["pursuer"] == "learned"]
     assert len(learned) == 8 and {r["controller"] for r in learned} == {"final", "best"}

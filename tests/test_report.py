@@ -11,7 +11,7 @@ import pytest
 import torch
 from conftest import compose
 
-from fuzzytorch import report
+from fuzzytorch import paper, report
 from fuzzytorch.report import (
     RunSummary,
     learner_ranking,
@@ -93,9 +93,12 @@ def test_capture_time_cells_come_from_results_json(sweep, written):
     classical = results(sweep, 1)["evaluation"]
     assert row(table_ii, "classical control strategy", "ours")[2:6] == [f"{r['capture_time_s'][0]:.1f}"
                                                                          for r in classical]
-    assert row(table_ii, "classical control strategy", "paper")[2:6] == ["9.6", "10.4", "4.5", "8.5"]
-    assert row(table_ii, "QLFIS (proposed)", "paper")[2:] == ["10.0", "10.7", "4.6", "8.8", "", "65.2"]
-    assert row(table_ii, "Dai et al. [19]", "paper")[-1] == "258.6"
+    table = paper.CAPTURE_TIMES[1]
+    expected = [f"{v:.1f}" for v in table["classical"].values()]
+    assert row(table_ii, "classical control strategy", "paper")[2:6] == expected == ["9.6", "10.4", "4.5", "8.5"]
+    assert row(table_ii, "QLFIS (proposed)", "paper")[2:] == [*(f"{v:.1f}" for v in table["qlfis"].values()), "",
+                                                              f"{paper.LEARNING_TIMES[1]['qlfis']:.1f}"]
+    assert row(table_ii, "Dai et al. [19]", "paper")[-1] == f"{paper.LEARNING_TIMES[1]['dai']:.1f}" == "258.6"
     qlfis = results(sweep, 0)
     final = [r["capture_time_s"] for r in qlfis["evaluation"]
              if r["pursuer"] == "learned" and r["controller"] == "final"]
@@ -120,7 +123,7 @@ def test_capture_time_cells_come_from_results_json(sweep, written):
     assert cells[5:7] == [f"{case3['learning_time_s']:.1f}", f"{case3['learning_time_s'] / 2:.2f}"]
     evaluations = torch.load(sweep / "2" / "last.pt", weights_only=True)["trainer"]["time"]["eval"]
     assert cells[7] == f"{evaluations:.1f}"
-    assert cells[9:] == ["110.3", "Table VII"]
+    assert cells[9:] == [f"{paper.LEARNING_TIMES[3]['qlfis']:.1f}", "Table VII"]
     assert row(table_vii, "case 2", "QLFIS (proposed)")[5] == "not in this sweep"
 
 
@@ -135,7 +138,7 @@ def test_decision_table_is_the_median_learners_best_controller(sweep, written):
     ours = np.array([[float(c) for c in r[1:7]] for r in rows])
     np.testing.assert_allclose(ours[:, :3], best.numpy(), atol=5e-5)
     np.testing.assert_allclose(ours[:, 3:], final.numpy(), atol=5e-5)
-    assert rows[0][7:] == ["-0.5452", "-0.2595", "-0.0693"]  # the paper's Table I
+    assert rows[0][7:] == [f"{v:.4f}" for v in paper.DECISION_TABLES[1, "pursuer"][1][0]]  # the paper's Table I
 
 
 def _run(times: dict[tuple[str, str], list[list[float | None]]], classical: list[float | None],
@@ -221,3 +224,40 @@ def test_a_partial_sweep_is_reported_with_what_is_missing(sweep, tmp_path):
     assert "broken/results.json: unreadable results" in text
     assert row(table_after(text, "### Case 1 (Table II)"), "QLFIS (proposed)", "ours")[2] == "not in this sweep"
     assert not list((tmp_path / "out").glob("*.png"))
+
+
+def test_runs_that_did_not_finish_are_listed_and_never_pooled(sweep, tmp_path):
+    partial = tmp_path / "sweep"
+    shutil.copytree(sweep / "0", partial / "finished")
+    shutil.copytree(sweep / "1", partial / "classical")
+    run(compose(["game=case1", "method=qlfis", *TINY, "train.stop_after=1", "seed=5"]), partial / "paused")
+    text = write_report(partial, tmp_path / "out").read_text()
+    assert "2 finished run(s) (1 left out, not finished)" in text
+    assert "`paused` (paused after 1 of 3 episodes)" in text.split("**Left out of every table and figure**")[1]
+    runs_table = table_after(text, "## Runs")
+    assert row(runs_table, "`paused`")[6] == "paused after 1 of 3 episodes"
+    assert row(runs_table, "`finished`")[6] == "finished"
+    final = row(table_after(text, "### Case 1 (Table II)"), "QLFIS (proposed)", "ours, final")
+    assert final[6].endswith("/8") and final[7].endswith("(L = 2)")  # the finished run's 2 learners only
+    runs = report.collect(partial)
+    with pytest.raises(ValueError, match=r"only finished runs can be pooled; not finished: .*paused \(paused after 1"):
+        report.pooled(runs, ("learned", "classical"), "final")
+
+
+def test_a_run_without_periodic_evaluation_is_reported_with_its_final_controller(tmp_path):
+    run(compose(["game=case1", "method=qlfis", *TINY, "eval.every=0"]), tmp_path / "sweep" / "0")
+    text = write_report(tmp_path / "sweep", tmp_path / "out").read_text()
+    final = row(table_after(text, "### Case 1 (Table II)"), "QLFIS (proposed)", "ours, final")
+    assert final[6].endswith("/8")
+    assert not [r for r in table_after(text, "### Case 1 (Table II)") if r[1] == "ours, best"]
+    assert "The run kept no best controller (`eval.every=0`): its final one is shown." in text
+    rows = table_after(text, "### Case 1, QLFIS (proposed), pursuer (Table I)")
+    header = text.split("### Case 1, QLFIS (proposed), pursuer (Table I)")[1].split("\n| ")[1]
+    assert "N (final)" in header and "(best)" not in header
+    values = load_trainer(tmp_path / "sweep" / "0" / "last.pt").agents["pursuer"].actor
+    ref = median_learner(report.collect(tmp_path / "sweep"), "pursuer", "final")
+    np.testing.assert_allclose(np.array([[float(c) for c in r[1:4]] for r in rows]),
+                               values.decision_table(ref.index).values.numpy(), atol=5e-5)
+    assert "no `best.pt`" not in text  # not a problem: there is none to read
+    assert (tmp_path / "out" / "mfs_case1_qlfis_pursuer.png").exists()
+    assert "final controllers (the run kept no best ones)" in text

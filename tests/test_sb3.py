@@ -22,8 +22,8 @@ from fuzzytorch.training import load_trainer, run, to_config
 from fuzzytorch.training.config import Config, TrainConfig
 from fuzzytorch.training.loop import Trainer, selection_scores
 
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
-               "evaluation", "diverged"}
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
+               "compile_time_s", "steps", "evaluation", "diverged"}
 # A short game and a small PPO rollout, so that a few episodes train the model a few times.
 TINY_PPO = ["method=ppo", "game.max_steps=100", "train.episodes=6", "eval.every=2", "train.progress=false",
             "method.n_steps=128", "method.batch_size=32", "method.n_epochs=2"]

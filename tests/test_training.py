@@ -9,12 +9,13 @@ import pytest
 import torch
 from conftest import compose, read_results, run_train_py
 
+from fuzzytorch import paper
 from fuzzytorch.training import Trainer, run, to_config
 from fuzzytorch.training.loop import AllLearnersDiverged, training_starts
 
-TABLE_II = {(-6.0, 7.0): 9.6, (-7.0, -7.0): 10.4, (2.0, 4.0): 4.5, (3.0, -8.0): 8.5}
-RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "learning_time_s", "compile_time_s", "steps",
-               "evaluation", "diverged"}
+TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
+RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
+               "compile_time_s", "steps", "evaluation", "diverged"}
 ROW_KEYS = {"evader_start", "pursuer", "evader", "controller", "capture_time_s"}
 
 
@@ -26,6 +27,7 @@ def test_train_py_end_to_end(tmp_path):
     assert set(results) == RESULT_KEYS
     assert (results["game"], results["method"], results["seed"], results["learners"], results["episodes"]) == (
         "case1", "qlfis", 0, 2, 5)
+    assert (results["status"], results["completed_episodes"]) == ("finished", 5)
     assert results["steps"] > 0 and results["learning_time_s"] > 0 and results["diverged"] == []
     rows = results["evaluation"]
     assert all(set(r) == ROW_KEYS for r in rows)
@@ -38,6 +40,10 @@ def test_train_py_end_to_end(tmp_path):
     assert classical == {k: [v] for k, v in TABLE_II.items()}
     assert (out / "last.pt").exists() and (out / "best.pt").exists()
     assert "classical" in proc.stdout and "paper qlfis" in proc.stdout  # the summary table
+    log_file = (out / "train.log").read_text()
+    for text in (proc.stdout, log_file):  # the console and Hydra's log file, without a terminal
+        assert "engine: 2 learners × up to 3000 ticks would take" in text  # what it decided about compiling
+        assert "episode 5/5: capture rate" in text  # progress lines instead of the bar
 
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -180,13 +186,16 @@ def test_absurd_learning_rate_diverges_with_finite_checkpoints(tmp_path, small_o
             if name.startswith(("actor.", "critic.")):
                 assert torch.isfinite(value.double()).all(), name
         assert {d["learner"] for d in state["divergences"]} == {0, 1}
+    results = read_results(tmp_path)  # written, and it says so
+    assert (results["status"], results["completed_episodes"]) == ("diverged", 0)
+    assert all(v is None for r in results["evaluation"] if r["pursuer"] == "learned" for v in r["capture_time_s"])
 
 
 def test_training_starts_are_64_and_exclude_the_evaluation_starts():
     starts = training_starts(8, 10.0)
     assert len(starts) == 64 and len({tuple(s) for s in starts}) == 64
     assert min(math.hypot(*s) for s in starts) == pytest.approx(math.hypot(1.25, 1.25))
-    evaluation = set(TABLE_II) | {(-7.0, 5.0), (-4.0, -6.0), (3.0, 5.0), (5.0, -4.0)}
+    evaluation = {start for starts in paper.EVALUATION_STARTS.values() for start in starts}
     assert not evaluation & {tuple(s) for s in starts}
 
 
@@ -233,4 +242,4 @@ def test_sweeps_run_unchanged_with_the_local_launchers(tmp_path, launcher):
     for job in ("0", "1"):
         results = read_results(sweep / job)
         assert results["seed"] == int(job)
-        assert [r["capture_time_s"][0] for r in results["evaluation"]] == [9.6, 10.4, 4.5, 8.5]
+        assert [r["capture_time_s"][0] for r in results["evaluation"]] == list(TABLE_II.values())

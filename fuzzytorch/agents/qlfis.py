@@ -103,7 +103,7 @@ def episode_schedules(cfg: QLFISConfig, state: State, mask: Tensor, episode: Ten
     """``state`` with the learning rates and the exploration noise of the learners in ``mask`` (bool ``(L,)``) set
     for their episode ``episode`` (``(L,)``, 1-based) of ``episodes``: ``critic_lr`` by eq. (38), ``actor_lr`` by
     eq. (39), ``noise_std`` by ``cfg.exploration_decay``.  Shared by every agent whose config has these fields."""
-    progress = episode.to(state["critic_lr"].dtype) / episodes
+    progress = (episode.to(state["critic_lr"].dtype) / episodes).clamp(max=1.0)  # a grown budget holds the end
     eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
     xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
     new = dict(state)
@@ -127,7 +127,7 @@ class QLFISAgent(Agent):
         learners: number of learners ``L``.
         keys: per-learner random keys ``(L,)`` (:func:`fuzzytorch.rng.learner_keys`).
         max_steer: the role's steering limit (the critic's action sets span it).
-        episodes: the number of episodes, the "Max. Episodes" of eqs. (38)–(39).
+        episodes: the "Max. Episodes" of eqs. (38)–(39); from that episode on, η and ξ keep their end values.
         stream: the random stream of the exploration noise (differs per role).
     """
 

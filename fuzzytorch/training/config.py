@@ -14,16 +14,10 @@ from typing import Any
 
 from omegaconf import MISSING
 
+from fuzzytorch import paper
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
-
-# The paper's evaluation starts (Table II for cases 1 and 3, Table IV for case 2).
-PAPER_POSITIONS = {
-    1: [[-6.0, 7.0], [-7.0, -7.0], [2.0, 4.0], [3.0, -8.0]],
-    2: [[-7.0, 5.0], [-4.0, -6.0], [3.0, 5.0], [5.0, -4.0]],
-    3: [[-6.0, 7.0], [-7.0, -7.0], [2.0, 4.0], [3.0, -8.0]],
-}
 
 
 @dataclass
@@ -49,6 +43,10 @@ class GameConfig:
             self.build()
         except ValueError as error:
             raise ValueError(f"game.{error}") from None
+        if (self.learners == "both") != (self.case == 3):  # case 3 *is* case 1's game with both players learning
+            allowed = "'both' (case 3 is the game in which both players learn)" if self.case == 3 else (
+                f"'pursuer' or 'evader' (one player learns in case {self.case}; both learn in game=case3)")
+            raise ValueError(f"game.learners must be {allowed}, got {self.learners!r}")
 
     def build(self) -> PursuitEvasion:
         fields = {f.name for f in dataclasses.fields(PursuitEvasion)}
@@ -69,6 +67,9 @@ class TrainConfig:
 
     episodes: int = 1000
     stop_after: int | None = None  # pause every learner after this many episodes (checkpoint; resume later)
+    # The "Max. Episodes" of eqs. (38)-(39): the learning rates reach their end values after this many episodes and
+    # keep them (null: `episodes`).  A resumed run whose budget grows keeps its checkpoint's (training/checkpoint.py)
+    schedule_episodes: int | None = None
     start_grid: int = 8
     start_extent: float = 10.0
     checkpoint_every: int = 100  # episodes (of the slowest learner) between checkpoints
@@ -83,6 +84,8 @@ class TrainConfig:
         check_range("train", "episodes", self.episodes, 1, None)
         if self.stop_after is not None:
             check_range("train", "stop_after", self.stop_after, 1, self.episodes)
+        if self.schedule_episodes is not None:
+            check_range("train", "schedule_episodes", self.schedule_episodes, 1, None)
         check_range("train", "start_grid", self.start_grid, 1, 64)
         check_range("train", "start_extent", self.start_extent, 0, None, low_open=True)
         check_range("train", "checkpoint_every", self.checkpoint_every, 1, None)
@@ -119,12 +122,19 @@ class EvalConfig:
 
 @dataclass
 class LogConfig:
+    """Logging: TensorBoard's per-learner curves and histograms, and the progress lines."""
+
     per_learner_max: int = 8  # per-learner TensorBoard curves when learners <= this
     histograms_every: int = 100  # episodes between histograms of the fuzzy parameters
+    # When stderr is not a terminal, a progress line every this many episodes instead of the bar (null: about 20
+    # lines a run)
+    progress_every: int | None = None
 
     def __post_init__(self) -> None:
         check_range("log", "per_learner_max", self.per_learner_max, 0, None)
         check_range("log", "histograms_every", self.histograms_every, 1, None)
+        if self.progress_every is not None:
+            check_range("log", "progress_every", self.progress_every, 1, None)
 
 
 @dataclass
@@ -155,9 +165,35 @@ class Config:
 
             if not torch.cuda.is_available():
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
+        self._check_finite()
+        self._check_starts()
+
+    def _check_finite(self) -> None:
+        """Every float setting of every section is finite (keys without a range too, e.g. ``initial_consequents``)."""
+        for section in ("game", "method", "train", "eval", "log"):
+            node = getattr(self, section)
+            for f in dataclasses.fields(node):
+                value = getattr(node, f.name)
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"{section}.{f.name} must be a finite number, got {value!r}")
+
+    def _check_starts(self) -> None:
+        """No reported or selection start within the capture radius of the pursuer's start: such a game ends
+        before it begins, and its "capture time" would mean nothing."""
+        game = self.game.build()
+        (px, py), radius = game.pursuer_start, game.capture_radius
+        for key, starts in (("eval.positions", self.evaluation_positions()),
+                            ("eval.select_positions", self.eval.select_positions)):
+            for x, y in starts or []:
+                if math.hypot(x - px, y - py) <= radius:
+                    raise ValueError(f"{key} must be farther than the capture radius ({radius:g} m) from the "
+                                     f"pursuer's start ({px:g}, {py:g}), got [{x:g}, {y:g}]")
 
     def evaluation_positions(self) -> list[list[float]]:
-        return self.eval.positions if self.eval.positions is not None else PAPER_POSITIONS[self.game.case]
+        """The reported evaluation starts: ``eval.positions``, or the paper's four for the case (Tables II, IV)."""
+        if self.eval.positions is not None:
+            return self.eval.positions
+        return [list(start) for start in paper.EVALUATION_STARTS[self.game.case]]
 
 
 def register_configs() -> None:
@@ -169,6 +205,25 @@ def register_configs() -> None:
     cs.store(group="game", name="base_game", node=GameConfig)
     for name, method in METHODS.items():
         cs.store(group="method", name=f"base_{name}", node=method.schema)
+
+
+def command_line_overrides(cfg: Any) -> dict[str, Any]:
+    """The settings this Hydra job's command line gave, as ``{dotted key: value}`` (values as composed, so typed),
+    config groups as ``{"game": "case2"}``: what :func:`~fuzzytorch.training.checkpoint.resume_config` puts on
+    top of a checkpoint's configuration."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    out: dict[str, Any] = {}
+    for override in HydraConfig.get().overrides.task:
+        key, _, value = override.partition("=")
+        key = key.lstrip("+~")
+        if key in ("game", "method"):
+            out[key] = value
+        else:
+            node = OmegaConf.select(cfg, key)
+            out[key] = OmegaConf.to_container(node) if OmegaConf.is_config(node) else node
+    return out
 
 
 def to_config(cfg: Any) -> Config:
