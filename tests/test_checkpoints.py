@@ -247,7 +247,11 @@ def test_a_grown_budget_is_the_uninterrupted_run_of_the_larger_budget(tmp_path):
             torch.testing.assert_close(value, b[part][name], rtol=0, atol=0, equal_nan=True, msg=name)
     for name, value in a["agents"]["pursuer"].items():
         torch.testing.assert_close(value, b["agents"]["pursuer"][name], rtol=0, atol=0, msg=name)
-    assert a["eval_history"] == b["eval_history"]
+    assert len(a["eval_history"]) == len(b["eval_history"]) > 0
+    for ra, rb in zip(a["eval_history"], b["eval_history"], strict=True):
+        assert set(ra) == set(rb)
+        for key in set(ra) - {"learning_time_s"}:  # a wall time: the rest is the same, bit for bit
+            np.testing.assert_array_equal(np.asarray(ra[key], dtype=float), np.asarray(rb[key], dtype=float))
 
 
 def test_learning_rates_keep_their_end_values_after_the_schedule():

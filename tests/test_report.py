@@ -261,3 +261,58 @@ def test_a_run_without_periodic_evaluation_is_reported_with_its_final_controller
     assert "no `best.pt`" not in text  # not a problem: there is none to read
     assert (tmp_path / "out" / "mfs_case1_qlfis_pursuer.png").exists()
     assert "final controllers (the run kept no best ones)" in text
+
+
+# ---------------------------------------------------------------------------------------------- learning speed
+def test_within_classical_counts_every_start_and_ignores_starts_the_classical_pair_misses():
+    from fuzzytorch.report.statistics import within_classical
+
+    nan = float("nan")
+    times = np.array([[10.0, 5.0, nan], [10.6, 5.0, 3.0], [10.4, nan, 3.0]])
+    classical = [10.0, 5.0, None]  # the classical pair misses at the third start: no condition there
+    assert within_classical(times, classical, "pursuer").tolist() == [True, False, False]
+    # a learned evader counts if the classical pursuer needs at least 95 % of the time, or never catches it
+    assert within_classical(np.array([[9.4, 5.0, 1.0], [9.6, nan, 1.0]]), classical, "evader").tolist() == [
+        False, True]
+
+
+def test_learning_speed_from_a_hand_made_evaluation_history(tmp_path):
+    """Shares per round, and each learner's first round within 5 %, its steps and wall time then."""
+    import dataclasses
+
+    from fuzzytorch.report.statistics import _selection_classical, learning_speed
+    from fuzzytorch.training.checkpoint import FORMAT, VERSION, save_checkpoint
+    from fuzzytorch.training.config import Config
+
+    payload = {"format": FORMAT, "version": VERSION, "kind": "last", "config": dataclasses.asdict(Config())}
+    classical = np.array(_selection_classical(payload), dtype=float)
+    assert len(classical) == 16 and np.isfinite(classical).all()
+    slow, good, never = classical * 1.2, classical * 1.01, np.full(16, np.nan)
+    history = [  # learner 0 gets there in round 2, learner 1 in round 1, learner 2 never; learner 2 frozen later
+        {"episode": 25, "learning_time_s": 3.0, "steps": [400, 500, 450], "pursuer": [0, 0, 0],
+         "pursuer_times": [slow.tolist(), good.tolist(), never.tolist()]},
+        {"episode": 50, "learning_time_s": 7.0, "steps": [800, 900, -1], "pursuer": [0, 0, 0],
+         "pursuer_times": [good.tolist(), slow.tolist(), never.tolist()]},
+    ]
+    payload["trainer"] = {"eval_history": history}
+    save_checkpoint(tmp_path / "last.pt", payload)
+    summary = RunSummary(path=tmp_path, game="case1", case=1, method="qlfis", seed=0, learners=3, episodes=50,
+                         learning_time_s=7.0, steps=0, evaluation=[], diverged=[], status="finished")
+    speed = learning_speed([summary], "pursuer")
+    np.testing.assert_array_equal(speed.episodes, [25, 50])
+    np.testing.assert_allclose(speed.share, [1 / 3, 1 / 2])  # round 2: learner 2 was not evaluated
+    np.testing.assert_array_equal(speed.first_episode, [50, 25, np.nan])
+    np.testing.assert_array_equal(speed.first_steps, [800, 500, np.nan])
+    np.testing.assert_array_equal(speed.first_seconds, [7.0, 3.0, np.nan])
+    assert speed.learners == 3
+
+
+def test_the_report_shows_the_learning_speed_of_each_method(sweep, written):
+    text = written.read_text()
+    assert "## Learning speed" in text and "### Case 1, learned pursuer" in text
+    assert (written.parent / "learning_speed_case1_pursuer.png").read_bytes()[:4] == b"\x89PNG"
+    rows = table_after(text, "### Case 1, learned pursuer")
+    cells = row(rows, "QLFIS (proposed)")
+    assert cells[1] == "2"  # learners
+    state = torch.load(sweep / "0" / "last.pt", weights_only=True)["trainer"]
+    assert len(state["eval_history"]) == 3 and len(state["eval_history"][0]["pursuer_times"][0]) == 16

@@ -7,7 +7,12 @@ from pathlib import Path
 from typing import Any
 
 from fuzzytorch import paper
-from fuzzytorch.report.figures import figure_learning_curves, figure_memberships, figure_paths
+from fuzzytorch.report.figures import (
+    figure_learning_curves,
+    figure_learning_speed,
+    figure_memberships,
+    figure_paths,
+)
 from fuzzytorch.report.runs import (
     CLASSICAL,
     PAIRING_LABELS,
@@ -28,16 +33,19 @@ from fuzzytorch.report.statistics import (
     LearnerRef,
     game_steps,
     learning_curves,
+    learning_speed,
     median_learner,
     path_distances,
     play,
     pool_curves,
+    share_within_classical,
 )
 from fuzzytorch.report.tables import (
     markdown_table,
     table_capture_times,
     table_case3_capture_times,
     table_decision,
+    table_learning_speed,
     table_learning_time,
     table_path_distances,
     table_within_classical,
@@ -285,6 +293,38 @@ class _Report:
             parts.append("_No training records in this sweep._")
         return "\n\n".join(parts)
 
+    def section_learning_speed(self) -> str:
+        parts = ["## Learning speed",
+                 "At each periodic greedy evaluation (every `eval.every` episodes, on the 16 selection starts: "
+                 "training starts, never the reported ones), the share of learners whose greedy controller is "
+                 "within 5 % of the classical strategy at every selection start (a learned evader: the classical "
+                 "pursuer needs at least 95 % of the classical time). Against episodes, and against the training "
+                 "wall time (evaluations excluded; the learners of one process share its clock, so a batch of 32 is "
+                 "read at the time it took all 32)."]
+        found = False
+        for case in self.cases:
+            for role in ("pursuer", "evader"):
+                speeds, final = {}, {}
+                for method in methods_in(select(self.runs, case)):
+                    group = select(self.runs, case, method)
+                    if method == "classical" or role not in roles_of(group):
+                        continue
+                    speed = learning_speed(group, role)
+                    if speed is not None:
+                        speeds[method] = speed
+                        final[method] = share_within_classical(group, role, "final")
+                if not speeds:
+                    continue
+                found = True
+                caption = f"Case {case}, learned {role}: share of learners within 5 % of classical"
+                path = figure_learning_speed(speeds, caption, self.out / f"learning_speed_case{case}_{role}.png")
+                parts.append(f"### Case {case}, learned {role}\n\n{self._image(path, caption)}\n\n"
+                             f"{table_learning_speed(speeds, final)}")
+        if not found:
+            parts.append("_No per-start evaluation records in this sweep (runs written before fuzzytorch kept them, "
+                         "or `eval.every=0`)._")
+        return "\n\n".join(parts)
+
     def section_problems(self) -> str:
         problems = self.problems + self.checkpoints.problems
         if not problems:
@@ -325,7 +365,7 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Pa
         sections = [header, report.section_runs(), report.section_capture_times(), report.section_within_classical(),
                     report.section_learning_time(), report.section_decision_tables(), report.section_memberships(),
                     report.section_paths(), report.section_case3(), report.section_learning_curves(),
-                    report.section_problems(), _definitions()]
+                    report.section_learning_speed(), report.section_problems(), _definitions()]
     path = out / "report.md"
     path.write_text("\n\n".join(s for s in sections if s) + "\n")
     return path

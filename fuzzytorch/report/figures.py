@@ -109,3 +109,24 @@ def figure_learning_curves(curves: dict[str, Curves], title: str, path: Path) ->
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     return path
+
+
+def figure_learning_speed(speeds: dict[str, Any], title: str, path: Path) -> Path:
+    """The share of learners within 5 % of classical at every selection start against episodes and against
+    training wall time, one line per method (:class:`~fuzzytorch.report.statistics.LearningSpeed`)."""
+    fig, axes = _figure(1, 2, 5.2, 3.6)
+    for i, (method, speed) in enumerate(speeds.items()):
+        label = f"{method_label(method)} (L = {speed.learners})"
+        axes[0, 0].plot(speed.episodes, speed.share, "o-", color=f"C{i}", markersize=3, label=label)
+        axes[0, 1].plot(np.maximum(speed.seconds, 1e-2), speed.share, "o-", color=f"C{i}", markersize=3, label=label)
+    axes[0, 0].set_xlabel("episode")
+    axes[0, 1].set_xlabel("training wall time (s; a batch of learners shares one clock)")
+    axes[0, 1].set_xscale("log")
+    for ax in axes[0]:
+        ax.set_ylabel("share within 5 % of classical")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize="x-small")
+    fig.suptitle(title, fontsize="medium")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path

@@ -24,11 +24,16 @@ Start = tuple[float, float]
 Pairing = tuple[str, str]  # (pursuer, evader), each "learned" or "classical"
 
 
-METHOD_ORDER = ("classical", "qlearning", "dai", "qlfis")
+PAPER_METHODS = ("classical", "qlearning", "dai", "qlfis")  # the paper's comparison (§6.3)
+
+
+METHOD_ORDER = (*PAPER_METHODS, "qlfis_robust", "facl", "rgfacl", "ppo", "sac")  # how tables list methods
 
 
 METHOD_LABELS = {"classical": "classical control strategy", "qlearning": "Q(λ)-learning only",
-                 "dai": "Dai et al. [19]", "qlfis": "QLFIS (proposed)"}
+                 "dai": "Dai et al. [19]", "qlfis": "QLFIS (proposed)", "qlfis_robust": "QLFIS, robust preset (ours)",
+                 "facl": "FACL", "rgfacl": "RGFACL (our reading)", "ppo": "PPO (Stable-Baselines3)",
+                 "sac": "SAC (Stable-Baselines3)"}
 
 
 EXPECTED_CASES = (1, 2, 3)
@@ -217,7 +222,7 @@ def classical_times(runs: Sequence[RunSummary], case: int) -> dict[Start, float 
 def missing_pieces(runs: Sequence[RunSummary]) -> list[str]:
     """The paper's (case, method) combinations that the sweep does not have."""
     have = {(r.case, r.method) for r in runs}
-    return [f"case {c} / {method_label(m)} (`game=case{c} method={m}`)" for c in EXPECTED_CASES for m in METHOD_ORDER
+    return [f"case {c} / {method_label(m)} (`game=case{c} method={m}`)" for c in EXPECTED_CASES for m in PAPER_METHODS
             if (c, m) not in have]
 
 

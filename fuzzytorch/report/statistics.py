@@ -225,3 +225,84 @@ def curve_bands(values: np.ndarray) -> dict[str, np.ndarray]:
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN episodes
         q = np.nanpercentile(values, [0, 25, 50, 75, 100], axis=0)
     return dict(zip(("min", "q25", "median", "q75", "max"), q, strict=True))
+
+
+# ---------------------------------------------------------------------------------------------- learning speed
+@dataclass
+class LearningSpeed:
+    """How fast a group of runs' learners reached the classical strategy, from their periodic greedy evaluations
+    (the rounds that keep the best controller, on the selection starts).
+
+    ``share[r]``: of the learners evaluated in round ``r`` (episode ``episodes[r]``), the share within the tolerance
+    of classical at every selection start.  Per learner (``first_*``, NaN for a learner that never got there): the
+    first round's episode, its own environment steps then, and the training wall time then (a batch's learners
+    share one clock; a method that trains its learners one at a time has one clock each).
+    """
+
+    episodes: np.ndarray
+    share: np.ndarray
+    learners: int
+    first_episode: np.ndarray
+    first_steps: np.ndarray
+    first_seconds: np.ndarray
+    seconds: np.ndarray  # (R,) median over the group's learners of the training wall time at each round
+
+
+def within_classical(times: np.ndarray, classical: Sequence[float | None], role: str,
+                     tolerance: float = 0.05) -> np.ndarray:
+    """Bool ``(L,)``: capture times ``(L, S)`` (NaN: no capture) within ``tolerance`` of the classical ones at
+    every start (the definition of the module docstring; a start where the classical pair does not capture
+    imposes no condition)."""
+    ok = np.ones(times.shape[0], dtype=bool)
+    for s, reference in enumerate(classical):
+        if reference is None:
+            continue
+        column = times[:, s]
+        if role == "pursuer":
+            ok &= np.isfinite(column) & (column <= (1 + tolerance) * reference)
+        else:
+            ok &= ~np.isfinite(column) | (column >= (1 - tolerance) * reference)
+    return ok
+
+
+def _selection_classical(payload: dict) -> list[float | None]:
+    """The classical pair's capture times from the run's selection starts (replayed: they are deterministic)."""
+    from fuzzytorch.training.config import config_from_dict
+    from fuzzytorch.training.loop import default_select_positions
+
+    cfg = config_from_dict(payload["config"])
+    game = cfg.game.build()
+    positions = cfg.eval.select_positions or default_select_positions(cfg.train.start_grid, cfg.train.start_extent)
+    return capture_times(game, *classical_policies(game), positions)
+
+
+def learning_speed(runs: Sequence[RunSummary], role: str, tolerance: float = 0.05) -> LearningSpeed | None:
+    """:class:`LearningSpeed` of ``role`` pooled over ``runs`` (None if none recorded per-start evaluations)."""
+    rounds: dict[int, list[np.ndarray]] = {}
+    clocks: dict[int, list[np.ndarray]] = {}
+    firsts: list[tuple[float, float, float]] = []
+    for run in runs:
+        path = run.checkpoint("last")
+        payload = load_payload(path) if path is not None else None
+        history = payload["trainer"].get("eval_history", []) if payload else []
+        if not history or f"{role}_times" not in history[0]:
+            continue
+        classical = _selection_classical(payload)
+        first = np.full((run.learners, 3), np.nan)
+        for record in history:
+            evaluated = np.asarray(record["steps"], dtype=float) >= 0
+            within = within_classical(np.asarray(record[f"{role}_times"], dtype=float), classical, role, tolerance)
+            seconds = np.broadcast_to(np.asarray(record["learning_time_s"], dtype=float), evaluated.shape)
+            rounds.setdefault(int(record["episode"]), []).append(within[evaluated])
+            clocks.setdefault(int(record["episode"]), []).append(seconds[evaluated])
+            new = evaluated & within & np.isnan(first[:, 0])
+            first[new] = np.stack([np.full(new.sum(), float(record["episode"])),
+                                   np.asarray(record["steps"], dtype=float)[new], seconds[new]], axis=1)
+        firsts.extend(map(tuple, first))
+    if not rounds:
+        return None
+    episodes = np.array(sorted(rounds), dtype=float)
+    share = np.array([np.concatenate(rounds[int(e)]).mean() for e in episodes])
+    seconds = np.array([np.median(np.concatenate(clocks[int(e)])) for e in episodes])
+    first = np.array(firsts).reshape(-1, 3)
+    return LearningSpeed(episodes, share, len(first), first[:, 0], first[:, 1], first[:, 2], seconds)

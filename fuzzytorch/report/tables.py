@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -13,8 +14,8 @@ from fuzzytorch.report.runs import (
     CLASSICAL,
     CONTROLLERS,
     EXPECTED_CASES,
-    METHOD_ORDER,
     PAIRING_LABELS,
+    PAPER_METHODS,
     RunSummary,
     Start,
     classical_times,
@@ -76,7 +77,7 @@ def table_capture_times(runs: Sequence[RunSummary], case: int) -> str:
 
 def _methods_with_paper(runs: Sequence[RunSummary]) -> list[str]:
     """The paper's compared methods, then any other learned method of the sweep."""
-    return [*METHOD_ORDER[1:], *(m for m in methods_in(runs) if m not in METHOD_ORDER)]
+    return [*PAPER_METHODS[1:], *(m for m in methods_in(runs) if m not in PAPER_METHODS)]
 
 
 def _paper_cells(values: dict[Start, float], starts: Sequence[Start]) -> list[str]:
@@ -143,7 +144,7 @@ def table_learning_time(runs: Sequence[RunSummary]) -> str:
     for case in cases:
         times = paper.LEARNING_TIMES.get(case, {})
         methods = [m for m in methods_in(select(runs, case)) if m != "classical"]
-        for method in [m for m in METHOD_ORDER[1:] if m not in methods and m in times] + methods:
+        for method in [m for m in PAPER_METHODS[1:] if m not in methods and m in times] + methods:
             group = select(runs, case, method)
             reference = [f"{times[method]:.1f}" if method in times else "—",
                          paper.LEARNING_TABLE.get(case, "—") if method in times else "—"]
@@ -207,3 +208,25 @@ def _format_distance(values: Sequence[float]) -> str:
     if len(values) == 1:
         return f"{values[0]:.2f}"
     return f"{np.median(values):.2f} [{min(values):.2f}–{max(values):.2f}]"
+
+
+def table_learning_speed(speeds: dict[str, Any], final_share: dict[str, tuple[int, int]]) -> str:
+    """Per method: learners, the share within 5 % of classical at the last evaluation round and at the end
+    (the final controller on the evaluation starts), how many ever got there, and the median episodes,
+    environment steps and training wall time to get there (over the learners that did)."""
+    def median(values: np.ndarray, fmt: str) -> str:
+        values = values[np.isfinite(values)]
+        return format(float(np.median(values)), fmt) if values.size else "—"
+
+    rows = []
+    for method, speed in speeds.items():
+        reached = np.isfinite(speed.first_episode)
+        k, n = final_share.get(method, (0, 0))
+        rows.append([method_label(method), str(speed.learners), f"{speed.share[-1]:.0%}",
+                     f"{k}/{n}" if n else "—", f"{int(reached.sum())}/{speed.learners}",
+                     median(speed.first_episode, ".0f"), median(speed.first_steps, ",.0f"),
+                     median(speed.first_seconds, ".1f")])
+    return markdown_table(["method", "learners", "within 5 % at the last selection round",
+                           "final controllers within 5 % (evaluation starts)", "ever within 5 %",
+                           "median episodes to get there", "median env steps to get there",
+                           "median training wall time to get there (s)"], rows)

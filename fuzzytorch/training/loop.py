@@ -354,12 +354,14 @@ class Trainer:
             slot = self.pending.setdefault(r, {
                 "submitted": torch.zeros_like(mask),
                 "actor": {role: self.agents[role].controller() for role in self.learning},
+                "steps": torch.zeros_like(self.steps),  # each learner's own steps when it took its snapshot
             })
             who = mask & (self.episode // self.cfg.eval.every == r)
             for role in self.learning:
                 current = self.agents[role].controller()
                 for name, value in current.items():
                     masked_copy_(slot["actor"][role][name], value, who)
+            slot["steps"] = torch.where(who, self.steps, slot["steps"])
             slot["submitted"] |= who
 
     def _evaluate_ready_rounds(self) -> None:
@@ -372,9 +374,14 @@ class Trainer:
     def _evaluate_round(self, r: int, slot: dict) -> None:
         start = time.perf_counter()
         mask = slot["submitted"].cpu().numpy()
-        record = {"episode": r * self.cfg.eval.every}
+        # Besides the scores: each learner's capture times from every selection start (NaN: no capture) and its
+        # own environment steps at the snapshot, and the training wall time so far (learning-speed curves).
+        record = {"episode": r * self.cfg.eval.every, "learning_time_s": self.learning_time,
+                  "steps": np.where(mask, slot["steps"].cpu().numpy(), -1).astype(float)}
         for role in self.learning:
-            scores = self.selection_scores(role, slot["actor"][role])
+            times = self.selection_times(role, slot["actor"][role])
+            scores = selection_scores(self.game, times, role)
+            record[f"{role}_times"] = np.where(mask[:, None], np.array(times, dtype=float), np.nan)
             better = mask & (scores < self.best_score[role])
             self.best_score[role] = np.where(better, scores, self.best_score[role])
             self.best_episode[role] = np.where(better, r * self.cfg.eval.every, self.best_episode[role])
@@ -387,12 +394,16 @@ class Trainer:
         for cb in self.callbacks:
             getattr(cb, "on_evaluation", lambda *a: None)(self, record)
 
+    def selection_times(self, role: str, controller: dict[str, Tensor]) -> list[list[float | None]]:
+        """Capture times ``[L][S]`` of ``controller`` playing ``role`` against the classical opponent from the
+        selection starts (``None``: no capture)."""
+        return self.evaluate(role_policies={role: self.agents[role].policy(controller)},
+                             positions=self.select_positions)
+
     def selection_scores(self, role: str, controller: dict[str, Tensor]) -> np.ndarray:
         """Mean capture time against the classical opponent on the selection starts (lower is better for the
         pursuer; the evader's score is its negative).  A game without capture counts as twice the time limit."""
-        times = self.evaluate(role_policies={role: self.agents[role].policy(controller)},
-                              positions=self.select_positions)
-        return selection_scores(self.game, times, role)
+        return selection_scores(self.game, self.selection_times(role, controller), role)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, role_policies: dict, positions: list[list[float]]) -> list[list[float | None]]:

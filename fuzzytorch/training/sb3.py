@@ -90,12 +90,13 @@ class Bookkeeping(BaseCallback):
     """Inside SB3's ``learn``: records learner ``k``'s episodes into the trainer, runs the periodic selection, and
     stops training at the episode budget."""
 
-    def __init__(self, trainer: Trainer, role: str, k: int, rounds: dict[int, np.ndarray]) -> None:
+    def __init__(self, trainer: Trainer, role: str, k: int, rounds: dict[int, dict[str, np.ndarray]]) -> None:
         super().__init__()
         self.trainer, self.role, self.k, self.rounds = trainer, role, k, rounds
         self.episode = 1  # the episode being played, 1-based
         self.length, self.episode_return = 0, 0.0
         self.eval_seconds = 0.0
+        self.started = time.perf_counter()
 
     def _on_step(self) -> bool:
         for done, reward, info in zip(self.locals["dones"], self.locals["rewards"], self.locals["infos"],
@@ -122,6 +123,7 @@ class Bookkeeping(BaseCallback):
     def _select(self) -> None:
         """The greedy policy now against the best so far, on the selection starts (the trainer's rule)."""
         t, role, k = self.trainer, self.role, self.k
+        learning_time = time.perf_counter() - self.started - self.eval_seconds  # this learner's, so far
         agent = t.agents[role]
         agent.set_learner(k, policy_layers(self.model))
         mine = {name: value[k:k + 1] for name, value in agent.controller().items()}
@@ -130,7 +132,14 @@ class Bookkeeping(BaseCallback):
         times = capture_times(t.game, policies["pursuer"], policies["evader"],
                               torch.tensor(t.select_positions, dtype=t.dtype, device=t.device), learners=1)
         score = selection_scores(t.game, times, role)[0]
-        self.rounds.setdefault(self.episode, np.full(t.L, np.nan))[k] = score
+        S = len(t.select_positions)
+        record = self.rounds.setdefault(self.episode, {  # as the trainer's evaluation rounds (eval_history)
+            "scores": np.full(t.L, np.nan), "times": np.full((t.L, S), np.nan), "steps": np.full(t.L, -1.0),
+            "learning_time_s": np.full(t.L, np.nan)})
+        record["scores"][k] = score
+        record["times"][k] = np.array(times[0], dtype=float)
+        record["steps"][k] = self.model.num_timesteps
+        record["learning_time_s"][k] = learning_time
         if score < t.best_score[role][k]:
             t.best_score[role][k], t.best_episode[role][k] = score, self.episode
             for name, value in mine.items():
@@ -150,7 +159,7 @@ def run_sb3(cfg: Any, out_dir: str | Path) -> dict:
     trainer = Trainer(cfg)
     L, E = trainer.L, trainer.E
     starts = learner_starts(trainer)
-    rounds: dict[int, np.ndarray] = {}
+    rounds: dict[int, dict[str, np.ndarray]] = {}
     algorithm = ALGORITHMS[cfg.method.name]
     for k in range(L):
         env = make_env(cfg, role, starts[k])
@@ -167,13 +176,14 @@ def run_sb3(cfg: Any, out_dir: str | Path) -> dict:
         log.info("%s learner %d (seed %d): %d episodes, %d steps, %.1f s", cfg.method.name, k, cfg.seed + k,
                  bookkeeping.episode - 1, model.num_timesteps, time.perf_counter() - start)
     trainer.episode.fill_(E + 1)
-    trainer.eval_history = [{"episode": e, role: scores} for e, scores in sorted(rounds.items())]
+    trainer.eval_history = [{"episode": e, role: r["scores"], f"{role}_times": r["times"], "steps": r["steps"],
+                             "learning_time_s": r["learning_time_s"]} for e, r in sorted(rounds.items())]
 
     logger = TensorBoardLogger(out / "tensorboard", trainer)
     for episode in range(1, E + 1):  # the charts the trainer's run would have written, in its order
         logger(trainer, episode)
         if episode in rounds:
-            logger.on_evaluation(trainer, {"episode": episode, role: rounds[episode]})
+            logger.on_evaluation(trainer, {"episode": episode, role: rounds[episode]["scores"]})
     trainer.logged_upto = E
     save_checkpoint(out / "last.pt", checkpoint_payload(trainer))
     save_checkpoint(out / "best.pt", checkpoint_payload(trainer, best=True))
