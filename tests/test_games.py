@@ -346,6 +346,7 @@ def test_step_traces_into_one_graph():
         ({"case": 4}, r"case must be one of \{1, 2, 3\}"),
         ({"case": True}, "case"),
         ({"pursuer_start": (1.0,)}, "pursuer_start"),
+        ({"capture": "continuous"}, r"capture must be one of \['sampled', 'swept'\]"),
     ],
 )
 def test_invalid_parameters_raise_naming_the_parameter(kwargs, match):
@@ -370,3 +371,47 @@ def test_parameters_are_plain_python_numbers():
 def test_docstring_examples_run(module):
     failures, tried = doctest.testmod(module, extraglobs={"torch": torch, "math": math})
     assert failures == 0 and tried > 0
+
+
+# ---------------------------------------------------------------------------------------------- swept capture
+def _one_step(capture: str, evader: tuple[float, float], evader_heading: float) -> tuple[bool, float]:
+    """One step of a pursuer at the origin (heading 0) and the evader at ``evader``, both going straight."""
+    game = PursuitEvasion(capture=capture)
+    zero = torch.zeros((), dtype=torch.float64)
+    state = game.initial_state(torch.tensor(evader, dtype=torch.float64))._replace(
+        theta_e=torch.tensor(evader_heading, dtype=torch.float64))
+    result = game.step(state, zero, zero)
+    return bool(result.terminated), float(torch.hypot(result.state.x_e - result.state.x_p,
+                                                       result.state.y_e - result.state.y_p))
+
+
+def test_swept_capture_catches_a_pass_through_the_capture_disc_that_sampling_misses():
+    # The pursuer moves (0, 0) -> (0.2, 0), the evader (0.15, 0.08) -> (0.05, 0.08): 0.17 m apart at both samples,
+    # but 0.08 m apart when their x coincide (relative x 0.15 -> -0.15, relative y 0.08 throughout).
+    assert _one_step("sampled", (0.15, 0.08), math.pi) == (False, pytest.approx(0.17))
+    assert _one_step("swept", (0.15, 0.08), math.pi)[0]
+    # 0.12 m to the side: the closest approach is 0.12 m, no capture either way
+    assert not _one_step("swept", (0.15, 0.12), math.pi)[0]
+
+
+def test_closest_approach_within_a_step():
+    from fuzzytorch.games.core import closest_approach
+
+    t = torch.tensor
+    assert float(closest_approach(t(0.15), t(0.08), t(-0.15), t(0.08))) == pytest.approx(0.08)
+    assert float(closest_approach(t(3.0), t(4.0), t(3.0), t(4.0))) == pytest.approx(5.0)  # kept their offset
+    assert float(closest_approach(t(1.0), t(0.0), t(2.0), t(0.0))) == pytest.approx(1.0)  # moving apart: at t
+    assert float(closest_approach(t(2.0), t(0.0), t(0.5), t(0.0))) == pytest.approx(0.5)  # approaching: at t + 1
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_swept_capture_leaves_every_classical_capture_time_unchanged(case):
+    """The paper's four starts of the case and a grid of 1-m spacing over [-10, 10]² (outside 1 m of the
+    pursuer): the classical pair's capture times are the same with either capture test."""
+    grid = [(float(x), float(y)) for x in range(-10, 11) for y in range(-10, 11) if x * x + y * y > 1]
+    starts = (TABLE_II_STARTS if case == 1 else TABLE_IV_STARTS) + grid
+    sampled = classical_times(PursuitEvasion(case=case), starts)
+    swept = classical_times(PursuitEvasion(case=case, capture="swept"), starts)
+    assert swept == sampled
+    assert swept[:4] == ([9.6, 10.4, 4.5, 8.5] if case == 1 else [8.8, 7.3, 5.6, 6.2])
+    assert None not in swept

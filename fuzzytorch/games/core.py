@@ -16,6 +16,7 @@ from torch import Tensor
 
 PLAYERS = ("pursuer", "evader")
 CASES = (1, 2, 3)
+CAPTURE_TESTS = ("sampled", "swept")
 OBSERVATION_NAMES = ("delta", "delta_rate", "distance", "relative_heading")
 
 
@@ -182,9 +183,12 @@ class PursuitEvasion:
     ## Episode end
     Both controls are computed from the state at ``t``; each car then moves one semi-implicit Euler step
     (:func:`car_step`). The game is *terminated* (capture) when the distance after the step is below
-    ``capture_radius``, eq. (19); the capture time is the number of steps taken times ``T`` (the detecting
-    step counts). It is *truncated* when ``max_steps`` steps (60 s) pass without capture. Stepping a finished
-    game is the caller's business: it goes on moving (see :func:`select_state` to hold it still, or
+    ``capture_radius``, eq. (19) (``capture="sampled"``), or, with ``capture="swept"``, when the closest
+    approach of the two cars during the step, each moving on the straight line between its two samples, is
+    below it (a continuous-time test: a pursuer that passes through the capture disc between two samples
+    captures); the capture time is the number of steps taken times ``T`` (the detecting step counts). It is
+    *truncated* when ``max_steps`` steps (60 s) pass without capture. Stepping a finished game is the caller's
+    business: it goes on moving (see :func:`select_state` to hold it still, or
     :meth:`reset`).
 
     Args:
@@ -198,6 +202,8 @@ class PursuitEvasion:
         max_steps: the steps in a game (600 = 60 s), >= 1.
         pursuer_start: the pursuer's initial ``(x, y)`` (m).
         pursuer_heading, evader_heading: initial headings (rad).
+        capture: "sampled" (the distance at the samples, eq. (19)) or "swept" (the closest approach within
+            each step, linear between the samples).
 
     Examples:
         >>> game = PursuitEvasion()
@@ -221,10 +227,13 @@ class PursuitEvasion:
     pursuer_start: tuple[float, float] = (0.0, 0.0)
     pursuer_heading: float = 0.0
     evader_heading: float = 0.0
+    capture: str = "sampled"
 
     def __post_init__(self) -> None:
         if isinstance(self.case, bool) or self.case not in CASES:
             raise ValueError(f"case must be one of {{1, 2, 3}}, got {self.case!r}")
+        if self.capture not in CAPTURE_TESTS:
+            raise ValueError(f"capture must be one of {list(CAPTURE_TESTS)}, got {self.capture!r}")
         checked = {
             "pursuer_speed": _check_positive("pursuer_speed", self.pursuer_speed),
             "evader_speed": _check_positive("evader_speed", self.evader_speed),
@@ -372,7 +381,11 @@ class PursuitEvasion:
         )  # fmt: skip
         next_distance = torch.hypot(x_e - x_p, y_e - y_p)  # eq. (34) at t + 1
         reward_p = (distance - next_distance) / self.max_distance_change  # eqs. (35)-(37)
-        terminated = next_distance < self.capture_radius  # eq. (19)
+        if self.capture == "swept":
+            closest = closest_approach(state.x_e - state.x_p, state.y_e - state.y_p, x_e - x_p, y_e - y_p)
+        else:
+            closest = next_distance
+        terminated = closest < self.capture_radius  # eq. (19)
         steps = state.steps + 1
         truncated = (steps >= self.max_steps) & ~terminated
         next_state = GameState(
@@ -387,6 +400,17 @@ class PursuitEvasion:
             steps=steps,
         )
         return StepResult(next_state, reward_p, terminated, truncated, u_p, u_e)
+
+
+def closest_approach(dx0: Tensor, dy0: Tensor, dx1: Tensor, dy1: Tensor) -> Tensor:
+    """The smallest distance between two cars during a step, each moving on the straight line between its
+    samples: ``min over s in [0, 1] of |r0 + s (r1 - r0)|`` for the relative positions ``r0 = (dx0, dy0)`` at
+    ``t`` and ``r1 = (dx1, dy1)`` at ``t + 1``."""
+    ddx, ddy = dx1 - dx0, dy1 - dy0
+    moved = ddx * ddx + ddy * ddy
+    tiny = torch.finfo(moved.dtype).tiny
+    s = (-(dx0 * ddx + dy0 * ddy) / moved.clamp_min(tiny)).clamp(0.0, 1.0)  # 0 when the cars kept their offset
+    return torch.hypot(dx0 + s * ddx, dy0 + s * ddy)
 
 
 def _check_player(player: str) -> None:

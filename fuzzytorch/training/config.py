@@ -42,6 +42,7 @@ class GameConfig:
     time_step: float = 0.1
     capture_radius: float = 0.1
     max_steps: int = 600
+    capture: str = "sampled"  # "swept": the closest approach within a step (PursuitEvasion's capture)
 
     def __post_init__(self) -> None:
         check_choice("game", "learners", self.learners, ("pursuer", "evader", "both"))
