@@ -143,6 +143,11 @@ class Agent(nn.Module):
         """Greedy action for observations ``(L, *, 4)`` -> ``(L, *)``."""
         raise NotImplementedError
 
+    def episode_statistics(self, state: State) -> State:
+        """Per-learner sums ``(L,)`` over the current episode's ticks of quantities the agent tracks (for
+        diagnosis), by name; the trainer records each divided by the episode's length.  Default: none."""
+        return {}
+
     # ------------------------------------------------------------------ conveniences
     def policy(self, controller: Mapping[str, Tensor] | None = None) -> Policy:
         """Greedy policy ``obs (L, *, 4) -> (L, *)`` with the current state, or with ``controller``'s entries (a

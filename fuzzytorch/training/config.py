@@ -122,10 +122,16 @@ class EvalConfig:
 class LogConfig:
     per_learner_max: int = 8  # per-learner TensorBoard curves when learners <= this
     histograms_every: int = 100  # episodes between histograms of the fuzzy parameters
+    # learners to follow in detail (`log.learners=[1,5]`): at each of their episode ends, TensorBoard scalars of
+    # their actor's consequents, centres and widths, TD error and share of clipped actions (`learner_<k>/…`)
+    learners: list[int] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         check_range("log", "per_learner_max", self.per_learner_max, 0, None)
         check_range("log", "histograms_every", self.histograms_every, 1, None)
+        if not all(isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in self.learners):
+            raise ValueError(f"log.learners must be a list of learner indices >= 0, got {list(self.learners)!r}")
+        self.learners = list(self.learners)
 
 
 @dataclass
@@ -149,6 +155,8 @@ class Config:
         check_range("", "learners", self.learners, 1, 1 << 20)
         check_range("", "seed", self.seed, 0, (1 << 31) - 1)
         check_choice("", "dtype", self.dtype, ("float32", "float64"))
+        for k in self.log.learners:
+            check_range("log", "learners", k, 0, self.learners - 1)
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
         if self.device.startswith("cuda"):

@@ -106,6 +106,12 @@ class Trainer:
         self.td_abs = np.full((L, E), np.nan)
         self.lengths = np.zeros((L, E), dtype=np.int64)
         self.divergences: list[Divergence] = []
+        # What the agents track per episode (agent.episode_statistics, per tick: e.g. the share of clipped
+        # actions), role -> name -> (L, E); and, for the learners of `log.learners`, their controller at the end of
+        # each of their episodes, role -> parameter -> (len(watched), E, …).
+        self.agent_stats: dict[str, dict[str, np.ndarray]] = {role: {} for role in ROLES}
+        self.watched = list(cfg.log.learners)
+        self.watched_controllers: dict[str, dict[str, np.ndarray]] = {role: {} for role in ROLES}
 
         # Best controller per learner and role, chosen by greedy evaluation every `eval.every` episodes.
         self.best_score = {role: np.full(L, np.inf) for role in self.learning}
@@ -204,6 +210,7 @@ class Trainer:
         self.capture_step[learners, cols] = np.where(captured[idx].cpu().numpy(), length, -1)
         self.returns[learners, cols] = self.episode_return[idx].cpu().numpy()
         self.td_abs[learners, cols] = (self.episode_td[idx].cpu().numpy() / np.maximum(length, 1))
+        self._record_agent_episodes(idx, learners, cols, length)
 
         # The state is checked at every episode end; a learner that went non-finite is frozen and restored.
         bad = torch.zeros_like(ended)
@@ -234,6 +241,22 @@ class Trainer:
         if every > 0 and self.pending:
             self._evaluate_ready_rounds()
         self._episodes_completed()
+
+    def _record_agent_episodes(self, idx: Tensor, learners: np.ndarray, cols: np.ndarray, length: np.ndarray) -> None:
+        """Per-episode agent statistics of the learners that just ended an episode; the watched ones' controllers."""
+        watched = [(i, self.watched.index(k)) for i, k in enumerate(learners.tolist()) if k in self.watched]
+        for role in self.learning:
+            agent = self.agents[role]
+            state = agent.state()
+            for name, value in agent.episode_statistics(state).items():
+                table = self.agent_stats[role].setdefault(name, np.full((self.L, self.E), np.nan))
+                table[learners, cols] = value[idx].cpu().numpy() / np.maximum(length, 1)
+            if watched:
+                for name, value in agent.controller(state).items():
+                    table = self.watched_controllers[role].setdefault(
+                        name, np.full((len(self.watched), self.E, *value.shape[1:]), np.nan))
+                    for i, w in watched:
+                        table[w, cols[i]] = value[idx[i]].cpu().numpy()
 
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask``."""
@@ -354,6 +377,8 @@ class Trainer:
             "captured": (steps >= 0).astype(float),
             "return": self.returns[:, col],
             "td_error": self.td_abs[:, col],
+            **{f"{role}/{name}": table[:, col] for role in self.learning
+               for name, table in self.agent_stats[role].items()},
         }
 
     def total_steps(self) -> int:
@@ -370,7 +395,11 @@ class Trainer:
             "records": {"capture_step": torch.from_numpy(self.capture_step.copy()),
                         "returns": torch.from_numpy(self.returns.copy()),
                         "td_abs": torch.from_numpy(self.td_abs.copy()),
-                        "lengths": torch.from_numpy(self.lengths.copy())},
+                        "lengths": torch.from_numpy(self.lengths.copy()),
+                        "agent_stats": {role: {k: torch.from_numpy(v.copy()) for k, v in stats.items()}
+                                        for role, stats in self.agent_stats.items()},
+                        "watched": {role: {k: torch.from_numpy(v.copy()) for k, v in c.items()}
+                                    for role, c in self.watched_controllers.items()}},
             "best": {role: {"score": torch.from_numpy(self.best_score[role].copy()),
                             "episode": torch.from_numpy(self.best_episode[role].copy()),
                             "actor": {k: v.clone() for k, v in self.best_actor[role].items()}}
@@ -396,6 +425,9 @@ class Trainer:
         r = state["records"]
         self.capture_step, self.returns = r["capture_step"].numpy().copy(), r["returns"].numpy().copy()
         self.td_abs, self.lengths = r["td_abs"].numpy().copy(), r["lengths"].numpy().copy()
+        for key, target in (("agent_stats", self.agent_stats), ("watched", self.watched_controllers)):
+            for role, tables in r.get(key, {}).items():
+                target[role] = {k: v.numpy().copy() for k, v in tables.items()}
         for role in self.learning:
             b = state["best"][role]
             self.best_score[role] = b["score"].numpy().copy()

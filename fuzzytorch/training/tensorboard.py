@@ -42,7 +42,8 @@ class TensorBoardLogger:
             w.add_scalar("charts/capture_time", median, episode)
         w.add_scalar("charts/capture_rate", float(np.nanmean(stats["captured"][alive])) if alive.any() else 0.0,
                      episode)
-        for tag, key in (("charts/episodic_return", "return"), ("losses/td_error", "td_error")):
+        for tag, key in (("charts/episodic_return", "return"), ("losses/td_error", "td_error"),
+                         *((f"charts/{key.replace('/', '_')}_share", key) for key in stats if "/" in key)):
             value = _nanmedian(stats[key][alive])
             if value is not None:
                 w.add_scalar(tag, value, episode)
@@ -53,11 +54,36 @@ class TensorBoardLogger:
                 if np.isfinite(stats["capture_time"][k]):
                     w.add_scalar(f"per_learner/capture_time/learner_{k}", stats["capture_time"][k], episode)
                 w.add_scalar(f"per_learner/episodic_return/learner_{k}", stats["return"][k], episode)
+        self._watched(trainer, episode, stats)
         if not self.initial_figures_done:
             self._figures(trainer, 0)
             self.initial_figures_done = True
         if episode % self.histograms_every == 0:
             self._histograms(trainer, episode)
+
+    def _watched(self, trainer: Trainer, episode: int, stats: dict[str, np.ndarray]) -> None:
+        """The learners of ``log.learners``, each under ``learner_<k>/``: capture time, return, TD error, the
+        agents' per-episode statistics (``<role>/clipped_share``) and every controller parameter at the end of the
+        episode (``<role>/consequents/<δ set>_<δ̇ set>``, ``<role>/centers/<input>_<set>``, ``…/sigmas/…``)."""
+        w = self.writer
+        for i, k in enumerate(trainer.watched):
+            prefix = f"learner_{k}"
+            if np.isfinite(stats["capture_time"][k]):
+                w.add_scalar(f"{prefix}/charts/capture_time", stats["capture_time"][k], episode)
+            w.add_scalar(f"{prefix}/charts/episodic_return", stats["return"][k], episode)
+            w.add_scalar(f"{prefix}/losses/td_error", stats["td_error"][k], episode)
+            for key, values in stats.items():
+                if "/" in key and np.isfinite(values[k]):
+                    w.add_scalar(f"{prefix}/{key}_share", values[k], episode)
+            for role in trainer.learning:
+                labels = _parameter_labels(trainer.agents[role])
+                for name, table in trainer.watched_controllers[role].items():
+                    values = table[i, episode - 1].reshape(-1)
+                    short = name.split(".")[-1]
+                    for j, value in enumerate(values):
+                        label = labels.get(short, [])
+                        tag = label[j] if j < len(label) else str(j)
+                        w.add_scalar(f"{prefix}/{role}/{short}/{tag}", value, episode)
 
     def on_evaluation(self, trainer: Trainer, record: dict) -> None:
         for role in trainer.learning:
@@ -120,3 +146,18 @@ class TensorBoardLogger:
     def close(self) -> None:
         self.writer.flush()
         self.writer.close()
+
+
+def _parameter_labels(agent) -> dict[str, list[str]]:
+    """Names for the flattened entries of a fuzzy actor's parameters: ``N_Z`` for the rule "δ is N AND δ̇ is Z",
+    ``delta_N`` for a set; empty for an agent without a fuzzy actor (the entries are then numbered)."""
+    import itertools
+
+    actor = getattr(agent, "actor", None)
+    if actor is None or not hasattr(actor, "decision_table"):
+        return {}
+    table = actor.decision_table(0)
+    rules = ["_".join(c) for c in itertools.product(*table.mf_labels)]
+    sets = [f"{name}_{label}" for name, labels in zip(table.input_names, table.mf_labels, strict=True)
+            for label in labels]
+    return {"consequents": rules, "centers": sets, "sigmas": sets}
