@@ -46,6 +46,7 @@ def make_agent(cfg, **kwargs) -> Agent:
 
 register_method("classical", ClassicalConfig, None)
 register_method("qlfis", QLFISConfig, QLFISAgent)
+register_method("qlfis_robust", QLFISConfig, QLFISAgent)  # a preset of QLFIS's options (conf/method/qlfis_robust.yaml)
 register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
 

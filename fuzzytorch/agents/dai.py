@@ -43,7 +43,8 @@ class DaiConfig:
 
     Attributes:
         gamma, lam, critic_lr_start, critic_lr_end, actor_lr_start, actor_lr_end, n_mfs, tune_inputs,
-            bootstrap_on_truncation, delta_range, delta_dot_range, mf_overlap, initial_consequents: as in
+            bootstrap_on_truncation, delta_range, delta_dot_range, mf_overlap, initial_consequents, actor_signal,
+            actor_action, actor_output, bound_consequents, actor_warmup, symmetry: as in
             :class:`~fuzzytorch.agents.qlfis.QLFISConfig` (η of eq. (38) now tunes the network).
         exploration_std, exploration_decay: σ_n = 0.1, divided by the episode i ("inverse_episode").
         hidden_units: the hidden layer (21).
@@ -70,6 +71,12 @@ class DaiConfig:
     delta_dot_range: float = 2.0
     mf_overlap: float = 0.75
     initial_consequents: float = 0.0
+    actor_signal: str = "td_error"
+    actor_action: str = "exploring"
+    actor_output: str = "linear"
+    bound_consequents: bool = False
+    actor_warmup: int = 0
+    symmetry: str = "none"
     hidden_units: int = 21
     activation: str = "sigmoid"
     init_std: float = 0.1
@@ -79,6 +86,7 @@ class DaiConfig:
         shared = {f.name for f in fields(QLFISConfig)} - {"name"}
         QLFISConfig(**{k: v for k, v in vars(self).items() if k in shared})  # the shared checks, same messages
         p = "method"
+        check_choice(p, "symmetry", self.symmetry, ("none", "actor"))  # the network critic has no mirror rules
         check_range(p, "hidden_units", self.hidden_units, 1, 10_000)
         check_choice(p, "activation", self.activation, ("sigmoid", "tanh"))
         check_range(p, "init_std", self.init_std, 0, None)

@@ -46,6 +46,21 @@ class QLFISConfig:
         mf_overlap: initial width σ as a fraction of the spacing between centres (0.75: σ = 0.75 for δ).
         action_mf_overlap: the same for the critic's action input, whose centres span the steering limit.
         initial_consequents: initial value of every consequent (0: the learner knows nothing).
+
+    Departures from the printed method (defaults: as printed; see ``docs/ablation.md`` for what each changes):
+        actor_signal: the error that scales the actor's step in eq. (31): "td_error" (Δ of eq. (5), as printed)
+            or "advantage": ``Q(s, a) − Q(s, FLC(s))``, the critic's estimate of how much better the explored
+            action was than the controller's own (both at the applied, clipped, steering).
+        actor_action: ``u_c`` in the actor's ``(u_c − u)/σ_n``: "exploring" (the noisy action, as printed) or
+            "applied" (the action the car applied, clipped to the steering limit).
+        actor_output: "linear" (eq. (33)) or "tanh": ``u = u_max tanh(FLC(s)/u_max)``, a squashed output that
+            never leaves the steering limit (the chain rule adds ``1 − (u/u_max)²`` to ``∂u/∂φ``).
+        bound_consequents: after each actor update, clip the actor's consequents to ``[−u_max, u_max]``.
+        actor_warmup: episodes at the start in which the actor does not learn (ξ = 0), so that the critic first
+            learns the value of the initial controller.
+        symmetry: "none" (as printed), "actor" (after each update the actor is made odd, u(−δ, −δ̇) = −u(δ, δ̇))
+            or "actor_critic" (the critic also even, Q(−δ, −δ̇, −a) = Q(δ, δ̇, a)): the game's mirror symmetry,
+            imposed by projecting the parameters (:func:`mirror_symmetric`).
     """
 
     name: str = "qlfis"
@@ -66,6 +81,12 @@ class QLFISConfig:
     mf_overlap: float = 0.75
     action_mf_overlap: float = 0.7
     initial_consequents: float = 0.0
+    actor_signal: str = "td_error"
+    actor_action: str = "exploring"
+    actor_output: str = "linear"
+    bound_consequents: bool = False
+    actor_warmup: int = 0
+    symmetry: str = "none"
 
     def __post_init__(self) -> None:
         p = "method"
@@ -79,6 +100,11 @@ class QLFISConfig:
         check_choice(p, "critic_inputs", self.critic_inputs, ("state_action", "state"))
         for name in ("delta_range", "delta_dot_range", "mf_overlap", "action_mf_overlap"):
             check_range(p, name, getattr(self, name), 0, None, low_open=True)
+        check_choice(p, "actor_signal", self.actor_signal, ("td_error", "advantage", "reward", "value_td_error"))
+        check_choice(p, "actor_action", self.actor_action, ("exploring", "applied"))
+        check_choice(p, "actor_output", self.actor_output, ("linear", "tanh"))
+        check_range(p, "actor_warmup", self.actor_warmup, 0, None)
+        check_choice(p, "symmetry", self.symmetry, ("none", "actor", "actor_critic"))
 
 
 def _sets(n_mfs: int, half_range: float, overlap: float) -> tuple[Tensor, Tensor]:
@@ -99,12 +125,29 @@ def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, devic
     )
 
 
+def mirror_symmetric(params: State, odd: bool = True) -> State:
+    """The nearest mirror-symmetric grid TSK: odd, ``f(−x) = −f(x)`` (a controller), or even, ``f(−x) = f(x)``
+    (a value).  Each input's sets are mirrored about 0 (centres ``m_i = −m_{M−1−i}``, equal widths) and each
+    rule's consequent is minus (odd) or equal to (even) its mirror rule's: rule ``r`` ↔ ``R − 1 − r`` in a grid
+    whose sets are ordered from negative to positive.  The game is mirror-symmetric, so (δ, δ̇) → (−δ, −δ̇) maps
+    the best steering u to −u and leaves the value unchanged."""
+    out = dict(params)
+    k = params["consequents"]
+    out["consequents"] = (k - k.flip(-2)) / 2 if odd else (k + k.flip(-2)) / 2
+    if "antecedent.centers" in params:
+        c, s = params["antecedent.centers"], params["antecedent.sigmas"]
+        out["antecedent.centers"] = (c - c.flip(-1)) / 2
+        out["antecedent.sigmas"] = (s.abs() + s.abs().flip(-1)) / 2
+    return out
+
+
 class QLFISAgent(Agent):
     """QLFIS for ``learners`` independent learners of one role (pursuer or evader).
 
     State (``self.state()``): ``actor.*`` and ``critic.*`` (the two TSKs' parameters), ``critic_trace.*`` (the
     critic's eligibility traces, one per trained parameter), ``critic_lr`` and ``actor_lr`` (η and ξ, set at each
-    episode start), ``noise_std`` (σ_n) and ``keys`` (the learners' random keys), each ``(L, …)``.
+    episode start), ``noise_std`` (σ_n), ``keys`` (the learners' random keys) and ``episode_clipped`` (the
+    episode's ticks whose exploring action was clipped, for diagnosis), each ``(L, …)``.
 
     Args:
         cfg: hyper-parameters.
@@ -135,9 +178,15 @@ class QLFISAgent(Agent):
         self.register_buffer("noise_std", torch.full_like(zeros, cfg.exploration_std))  # σ_n
         self.register_buffer("critic_lr", zeros.clone())  # η, eq. (38)
         self.register_buffer("actor_lr", zeros.clone())  # ξ, eq. (39)
+        self.register_buffer("episode_clipped", zeros.clone())  # ticks of this episode whose u_c was clipped
 
     def _critic_trained(self) -> tuple[str, ...]:
         return TSK.PARAMETERS if self.cfg.tune_inputs else ("consequents",)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # checkpoints written before the clipped-tick counter existed load with a count of 0
+        state_dict.setdefault(prefix + "episode_clipped", torch.zeros_like(self.episode_clipped))
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     @staticmethod
     def _build_critic(cfg: QLFISConfig, learners: int, max_steer: float, dtype: torch.dtype,
@@ -162,8 +211,21 @@ class QLFISAgent(Agent):
         return x
 
     def u(self, state: State, obs: Tensor) -> Tensor:
-        """The FLC's steering ``u = FLC(δ, δ̇)``, eq. (33), for observations ``(L, *, 4)``."""
-        return torch.func.functional_call(self.actor, sub(state, "actor"), (obs[..., :2],)).squeeze(-1)
+        """The FLC's steering ``u = FLC(δ, δ̇)``, eq. (33), for observations ``(L, *, 4)`` (squashed to the steering
+        limit with ``actor_output="tanh"``)."""
+        return self._squash(torch.func.functional_call(self.actor, sub(state, "actor"), (obs[..., :2],)).squeeze(-1))
+
+    def _squash(self, y: Tensor) -> Tensor:
+        return self.max_steer * torch.tanh(y / self.max_steer) if self.cfg.actor_output == "tanh" else y
+
+    def actor_output_and_gradients(self, state: State, obs: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        """``u`` ``(L,)`` and ``∂u/∂φ`` of the actor's parameters (eqs. (25), (28), (29), through the squashing)."""
+        y, dy = self.actor.output_and_gradients(obs[..., :2], sub(state, "actor"))
+        if self.cfg.actor_output != "tanh":
+            return y, dy
+        u = self._squash(y)
+        slope = 1 - (u / self.max_steer) ** 2  # d/dy of u_max tanh(y / u_max)
+        return u, {k: g * slope.view(-1, *([1] * (g.dim() - 1))) for k, g in dy.items()}
 
     def q(self, state: State, obs: Tensor, action: Tensor) -> Tensor:
         """The critic's ``Q(s, a)`` for observations ``(L, *, 4)`` and actions ``(L, *)``."""
@@ -176,12 +238,14 @@ class QLFISAgent(Agent):
         progress = episode.to(state["critic_lr"].dtype) / self.episodes
         eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
         xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
+        xi = torch.where(episode > cfg.actor_warmup, xi, torch.zeros_like(xi))
         new = dict(state)
         new["critic_lr"] = torch.where(mask, eta, state["critic_lr"])
         new["actor_lr"] = torch.where(mask, xi, state["actor_lr"])
         if cfg.exploration_decay == "inverse_episode":
             std = cfg.exploration_std / episode.to(state["noise_std"].dtype)
             new["noise_std"] = torch.where(mask, std, state["noise_std"])
+        new["episode_clipped"] = torch.where(mask, torch.zeros_like(state["episode_clipped"]), state["episode_clipped"])
         for name, trace in sub(state, "critic_trace").items():  # e_0 = 0 each episode, eq. (6)
             keep = mask.view(-1, *([1] * (trace.dim() - 1)))
             new[f"critic_trace.{name}"] = torch.where(keep, torch.zeros_like(trace), trace)
@@ -202,13 +266,35 @@ class QLFISAgent(Agent):
         update = t.active & torch.isfinite(td_error)  # a non-finite TD error is reported, never applied
         critic, traces = td_lambda(critic, {k: dq[k] for k in self.critic_trained}, td_error, state["critic_lr"],
                                    cfg.gamma * cfg.lam, traces=sub(state, "critic_trace"), active=update)  # (6), (30)
-        actor = sub(state, "actor")
-        u, du = self.actor.output_and_gradients(t.obs[..., :2], actor)
-        signal = td_error * (t.action - u) / state["noise_std"]  # Δ (u_c − u) / σ_n
-        actor, _ = td_lambda(actor, {k: du[k] for k in self.actor_trained}, signal, state["actor_lr"], 0.0,
-                             active=update)  # eq. (31): no trace
-        new = {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"), **prefixed(actor, "actor")}
+        u, du = self.actor_output_and_gradients(state, t.obs)
+        if cfg.actor_signal == "td_error":
+            error = td_error  # Δ, eq. (5)
+        elif cfg.actor_signal == "reward":
+            error = t.reward
+        elif cfg.actor_signal == "value_td_error":
+            error = target - self.q(state, t.obs, u.clamp(-self.max_steer, self.max_steer))
+        else:  # the critic's advantage of the explored action over the controller's own
+            greedy = u.clamp(-self.max_steer, self.max_steer)
+            error = q - self.q(state, t.obs, greedy)
+        explored = t.action if cfg.actor_action == "exploring" else t.applied
+        signal = error * (explored - u) / state["noise_std"]  # Δ (u_c − u) / σ_n
+        actor, _ = td_lambda(sub(state, "actor"), {k: du[k] for k in self.actor_trained}, signal, state["actor_lr"],
+                             0.0, active=update)  # eq. (31): no trace
+        if cfg.bound_consequents:
+            actor["consequents"] = actor["consequents"].clamp(-self.max_steer, self.max_steer)
+        if cfg.symmetry != "none":
+            actor = mirror_symmetric(actor, odd=True)
+        if cfg.symmetry == "actor_critic":
+            critic = mirror_symmetric(critic, odd=False)
+        clipped = state["episode_clipped"] + (t.active & (t.action != t.applied)).to(td_error.dtype)
+        new = {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"), **prefixed(actor, "actor"),
+               "episode_clipped": clipped}
         return new, td_error
+
+    def episode_statistics(self, state: State) -> State:
+        """``clipped``: the ticks whose exploring action ``u_c`` the game clipped to the steering limit (there the
+        noise changes nothing the car does)."""
+        return {"clipped": state["episode_clipped"]}
 
     def greedy(self, state: State, obs: Tensor) -> Tensor:
         return self.u(state, obs)

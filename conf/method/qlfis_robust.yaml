@@ -1,0 +1,19 @@
+# QLFIS made robust (issue 11, docs/ablation.md): the printed QLFIS (method=qlfis) with three named departures,
+# each an option of QLFISAgent, and nothing else changed (same eqs. (5), (6), (30), (31), (38), (39), gamma, lambda,
+# sigma_n, initial sets, K = 0):
+#   critic_inputs: state   the critic is a state value V(delta, delta_dot), 9 rules, not Q(s, a): with an
+#                          action-value critic the TD error of eq. (5) is uncorrelated with the explored action
+#                          once the critic is right, and eq. (31) follows the critic's errors instead.
+#   tune_inputs: false     the sets keep their initial centres and widths (eqs. (28)-(29) are not applied): tuned,
+#                          the critic's sets wander off (centres at +-40 rad/s, widths of 0.001) and the actor's
+#                          rows flip.
+#   symmetry: actor        after each update the actor is made odd, u(-delta, -delta_dot) = -u(delta, delta_dot):
+#                          the game's mirror symmetry; without it some learners settle on turning one way only.
+defaults:
+  - base_qlfis_robust
+  - _self_
+
+name: qlfis_robust
+critic_inputs: state
+tune_inputs: false
+symmetry: actor
