@@ -233,3 +233,51 @@ def test_the_robust_preset_learns_case_1_close_to_classical_every_time(tmp_path)
                            "train.compile=true"]), tmp_path)
     within, collapsed = shares_within_classical(results)
     assert within >= 15 and collapsed == 0, (within, collapsed)
+
+
+def _fake_run(path, cell: str | None, method: str, times: list[list[float | None]]) -> None:
+    """A run directory as train.py writes it: results.json (learners × Table II starts) and Hydra's overrides."""
+    import json
+
+    starts = list(TABLE_II)
+    rows = [{"evader_start": list(s), "pursuer": "learned", "evader": "classical", "controller": c,
+             "capture_time_s": [t[j] for t in times]} for c in ("final", "best") for j, s in enumerate(starts)]
+    rows += [{"evader_start": list(s), "pursuer": "classical", "evader": "classical", "controller": "final",
+              "capture_time_s": [TABLE_II[s]]} for s in starts]
+    path.mkdir(parents=True)
+    (path / "results.json").write_text(json.dumps({
+        "game": "case1", "method": method, "seed": 0, "learners": len(times), "episodes": 10,
+        "learning_time_s": 12.0, "steps": 100, "evaluation": rows, "diverged": []}))
+    (path / ".hydra").mkdir()
+    (path / ".hydra" / "overrides.yaml").write_text(
+        (f"- +ablation={cell}\n" if cell else "") + "- game=case1\n- learners=2\n")
+
+
+def test_the_ablation_table_counts_each_cells_learners(tmp_path):
+    from fuzzytorch import ablation
+
+    _fake_run(tmp_path / "0", "swept", "qlfis", [[9.6, 10.4, 4.5, 8.5], [10.5, 10.4, 4.5, None]])
+    _fake_run(tmp_path / "1", None, "qlfis_robust", [[9.6, 10.9, 4.7, 8.9], [None, None, None, None]])
+    cells = {c.cell: c for c in ablation.summarise_sweep(tmp_path)}
+    assert set(cells) == {"swept", "qlfis_robust"}
+    swept, robust = cells["swept"], cells["qlfis_robust"]
+    assert (swept.learners, swept.final_within, swept.final_all_capture, swept.final_collapsed) == (2, 0.5, 0.5, 0.0)
+    assert swept.median_excess is None  # one of two learners misses a start: the median is a miss
+    # within 5 % needs every start: 10.9 / 10.4 = 1.048 and 4.7 / 4.5 = 1.044 pass, 8.9 / 8.5 = 1.047 passes
+    assert (robust.final_within, robust.final_collapsed) == (0.5, 0.5)
+    assert swept.sign_pattern is None  # no checkpoint to read the decision tables from
+    table = ablation.markdown_table(list(cells.values()))
+    assert "| swept | 2 | 50 % |" in table
+
+
+def test_the_sign_pattern_is_the_papers_on_its_clear_entries():
+    from fuzzytorch import ablation
+    from fuzzytorch.report import PAPER_DECISION_TABLES
+
+    table_i = np.array(PAPER_DECISION_TABLES[(1, "pursuer")][1]).reshape(1, 9)
+    flipped_small = table_i.copy()
+    flipped_small[0, [2, 4, 6]] *= -1  # K(N,P), K(Z,Z), K(P,N): below 0.1 in Table I, their signs do not count
+    reversed_table = -table_i
+    result = ablation.sign_pattern_matches(np.concatenate([table_i, flipped_small, reversed_table]),
+                                           PAPER_DECISION_TABLES[(1, "pursuer")][1])
+    assert result.tolist() == [True, True, False]
