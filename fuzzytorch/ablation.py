@@ -124,10 +124,16 @@ def summarise(cell: str, case: int, runs: Sequence[RunSummary], tolerance: float
 def summarise_sweep(sweep_dir: str | Path) -> list[CellSummary]:
     """Every (cell, case) of a sweep, in the order the cells first appear (cases 1, 2, … within a cell)."""
     groups: dict[tuple[str, int], list[RunSummary]] = {}
-    for run in collect(sweep_dir):
+    for run in sorted(collect(sweep_dir), key=_job_order):
         if run.case is not None and run.method != "classical":
             groups.setdefault((run_cell(run), run.case), []).append(run)
     return [summarise(cell, case, runs) for (cell, case), runs in sorted(groups.items(), key=lambda kv: kv[0][1])]
+
+
+def _job_order(run: RunSummary) -> tuple:
+    """Hydra's job numbers in numeric order (``2`` before ``10``), other directories after, by path."""
+    parts = run.path.name
+    return (0, int(parts), "") if parts.isdigit() else (1, 0, str(run.path))
 
 
 def _share(value: float | None) -> str:
