@@ -428,9 +428,13 @@ def test_results_arrays_are_exact_copies_after_resume(paused, tmp_path):
     shutil.copytree(paused, tmp_path / "run")
     run(resume_config(tmp_path / "run" / "last.pt"), tmp_path / "run")
     after = torch.load(tmp_path / "run" / "last.pt", weights_only=True)["trainer"]["records"]
-    played = before["lengths"] > 0
-    for name in before:
-        np.testing.assert_array_equal(after[name].numpy()[played.numpy()], before[name].numpy()[played.numpy()])
+    played = (before["lengths"] > 0).numpy()
+    for name in ("capture_step", "returns", "td_abs", "lengths"):
+        np.testing.assert_array_equal(after[name].numpy()[played], before[name].numpy()[played])
+    stats = before["agent_stats"]["pursuer"]  # the agent's per-episode statistics (QLFIS: share of clipped ticks)
+    assert set(stats) == {"clipped"}
+    for name, table in stats.items():
+        np.testing.assert_array_equal(after["agent_stats"]["pursuer"][name].numpy()[played], table.numpy()[played])
 
 
 @pytest.mark.slow

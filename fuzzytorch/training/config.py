@@ -36,6 +36,7 @@ class GameConfig:
     time_step: float = 0.1
     capture_radius: float = 0.1
     max_steps: int = 600
+    capture: str = "sampled"  # "swept": the closest approach within a step (PursuitEvasion's capture)
 
     def __post_init__(self) -> None:
         check_choice("game", "learners", self.learners, ("pursuer", "evader", "both"))
@@ -129,12 +130,18 @@ class LogConfig:
     # When stderr is not a terminal, a progress line every this many episodes instead of the bar (null: about 20
     # lines a run)
     progress_every: int | None = None
+    # learners to follow in detail (`log.learners=[1,5]`): at each of their episode ends, TensorBoard scalars of
+    # their actor's consequents, centres and widths, TD error and share of clipped actions (`learner_<k>/…`)
+    learners: list[int] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         check_range("log", "per_learner_max", self.per_learner_max, 0, None)
         check_range("log", "histograms_every", self.histograms_every, 1, None)
         if self.progress_every is not None:
             check_range("log", "progress_every", self.progress_every, 1, None)
+        if not all(isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in self.learners):
+            raise ValueError(f"log.learners must be a list of learner indices >= 0, got {list(self.learners)!r}")
+        self.learners = list(self.learners)
 
 
 @dataclass
@@ -158,6 +165,8 @@ class Config:
         check_range("", "learners", self.learners, 1, 1 << 20)
         check_range("", "seed", self.seed, 0, (1 << 31) - 1)
         check_choice("", "dtype", self.dtype, ("float32", "float64"))
+        for k in self.log.learners:
+            check_range("log", "learners", k, 0, self.learners - 1)
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
         if self.device.startswith("cuda"):

@@ -80,7 +80,7 @@ def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtyp
 # controller, an evaluation round's snapshot, the engine's packed carry (in and out), and the temporaries of a tick
 # and of the greedy evaluations (measured: 0.9-1.9x the real peak of the three methods at 5000-20000 learners).
 STATE_COPIES = 24
-RECORD_BYTES = 4 * 8  # the four (L, E) records, 8 bytes each, per learner and episode
+RECORD_BYTES = 5 * 8  # the four (L, E) records and an agent statistic (QLFIS: clipped ticks), 8 bytes each
 
 
 def estimate_memory(cfg: Config) -> int:
@@ -88,7 +88,7 @@ def estimate_memory(cfg: Config) -> int:
     a checkpoint copies them) and :data:`STATE_COPIES` copies of its agents' state, times ``cfg.learners``."""
     import dataclasses
 
-    one = dataclasses.replace(cfg, learners=1)
+    one = dataclasses.replace(cfg, learners=1, log=dataclasses.replace(cfg.log, learners=[]))
     game, keys, dtype = cfg.game.build(), rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
     state = sum(t.numel() * t.element_size() for role in ROLES
                 for t in build_agent(one, role, game, keys, dtype).state().values())
@@ -141,6 +141,12 @@ class Trainer:
         self.td_abs = np.full((L, E), np.nan)
         self.lengths = np.zeros((L, E), dtype=np.int64)
         self.divergences: list[Divergence] = []
+        # What the agents track per episode (agent.episode_statistics, per tick: e.g. the share of clipped
+        # actions), role -> name -> (L, E); and, for the learners of `log.learners`, their controller at the end of
+        # each of their episodes, role -> parameter -> (len(watched), E, …).
+        self.agent_stats: dict[str, dict[str, np.ndarray]] = {role: {} for role in ROLES}
+        self.watched = list(cfg.log.learners)
+        self.watched_controllers: dict[str, dict[str, np.ndarray]] = {role: {} for role in ROLES}
 
         # Best controller per learner and role, chosen by greedy evaluation every `eval.every` episodes.
         self.best_score = {role: np.full(L, np.inf) for role in self.learning}
@@ -272,6 +278,7 @@ class Trainer:
         self.capture_step[learners, cols] = np.where(captured[idx].cpu().numpy(), length, -1)
         self.returns[learners, cols] = self.episode_return[idx].cpu().numpy()
         self.td_abs[learners, cols] = (self.episode_td[idx].cpu().numpy() / np.maximum(length, 1))
+        self._record_agent_episodes(idx, learners, cols, length)
 
         # The state is checked at every episode end; a learner that went non-finite is frozen and restored.
         bad = torch.zeros_like(ended)
@@ -302,6 +309,22 @@ class Trainer:
         if every > 0 and self.pending:
             self._evaluate_ready_rounds()
         self._episodes_completed()
+
+    def _record_agent_episodes(self, idx: Tensor, learners: np.ndarray, cols: np.ndarray, length: np.ndarray) -> None:
+        """Per-episode agent statistics of the learners that just ended an episode; the watched ones' controllers."""
+        watched = [(i, self.watched.index(k)) for i, k in enumerate(learners.tolist()) if k in self.watched]
+        for role in self.learning:
+            agent = self.agents[role]
+            state = agent.state()
+            for name, value in agent.episode_statistics(state).items():
+                table = self.agent_stats[role].setdefault(name, np.full((self.L, self.E), np.nan))
+                table[learners, cols] = value[idx].cpu().numpy() / np.maximum(length, 1)
+            if watched:
+                for name, value in agent.controller(state).items():
+                    table = self.watched_controllers[role].setdefault(
+                        name, np.full((len(self.watched), self.E, *value.shape[1:]), np.nan))
+                    for i, w in watched:
+                        table[w, cols[i]] = value[idx[i]].cpu().numpy()
 
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask``."""
@@ -431,6 +454,8 @@ class Trainer:
             "captured": (steps >= 0).astype(float),
             "return": self.returns[:, col],
             "td_error": self.td_abs[:, col],
+            **{f"{role}/{name}": table[:, col] for role in self.learning
+               for name, table in self.agent_stats[role].items()},
         }
 
     def total_steps(self) -> int:
@@ -447,7 +472,11 @@ class Trainer:
             "records": {"capture_step": torch.from_numpy(self.capture_step.copy()),
                         "returns": torch.from_numpy(self.returns.copy()),
                         "td_abs": torch.from_numpy(self.td_abs.copy()),
-                        "lengths": torch.from_numpy(self.lengths.copy())},
+                        "lengths": torch.from_numpy(self.lengths.copy()),
+                        "agent_stats": {role: {k: torch.from_numpy(v.copy()) for k, v in stats.items()}
+                                        for role, stats in self.agent_stats.items()},
+                        "watched": {role: {k: torch.from_numpy(v.copy()) for k, v in c.items()}
+                                    for role, c in self.watched_controllers.items()}},
             "best": {role: {"score": torch.from_numpy(self.best_score[role].copy()),
                             "episode": torch.from_numpy(self.best_episode[role].copy()),
                             "actor": {k: v.clone() for k, v in self.best_actor[role].items()}}
@@ -476,6 +505,15 @@ class Trainer:
             raise ValueError(f"the checkpoint's records hold {played} episodes, more than this run's {self.E}")
         for name in ("capture_step", "returns", "td_abs", "lengths"):
             getattr(self, name)[:, :played] = r[name].numpy()
+        for role, tables in r.get("agent_stats", {}).items():
+            for k, v in tables.items():
+                self.agent_stats[role][k] = np.full((self.L, self.E), np.nan)
+                self.agent_stats[role][k][:, :played] = v.numpy()
+        for role, tables in r.get("watched", {}).items():  # kept when the same learners are watched
+            for k, v in tables.items():
+                if v.shape[0] == len(self.watched):
+                    self.watched_controllers[role][k] = np.full((v.shape[0], self.E, *v.shape[2:]), np.nan)
+                    self.watched_controllers[role][k][:, :played] = v.numpy()
         # Learners that had finished the checkpoint's budget stopped at an episode end: with a larger budget they
         # start their next episode as soon as training resumes, as they would have without the stop.
         self.paused |= (self.episode == played + 1) & ~self.frozen & ~self.finished
