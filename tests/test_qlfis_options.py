@@ -119,10 +119,39 @@ def test_the_symmetric_actor_is_odd_in_its_inputs():
     state = agent.state()
     torch.testing.assert_close(agent.u(state, mirrored), -agent.u(state, obs))
     sets = mirror_symmetric({"consequents": torch.zeros(1, 9, 1, dtype=F64),
-                             "antecedent.centers": torch.tensor([[[-1.2, 0.1, 0.8]]], dtype=F64),
-                             "antecedent.sigmas": torch.tensor([[[0.5, 0.7, -0.9]]], dtype=F64)})
-    torch.testing.assert_close(sets["antecedent.centers"], torch.tensor([[[-1.0, 0.0, 1.0]]], dtype=F64))
-    torch.testing.assert_close(sets["antecedent.sigmas"], torch.tensor([[[0.7, 0.7, 0.7]]], dtype=F64))
+                             "antecedent.centers": torch.tensor([[[-1.2, 0.1, 0.8], [-2.0, 0.0, 2.0]]], dtype=F64),
+                             "antecedent.sigmas": torch.tensor([[[0.5, 0.7, -0.9], [1.0, 1.0, 1.0]]], dtype=F64)})
+    torch.testing.assert_close(sets["antecedent.centers"], torch.tensor([[[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0]]],
+                                                                        dtype=F64))
+    torch.testing.assert_close(sets["antecedent.sigmas"], torch.tensor([[[0.7, 0.7, 0.7], [1.0, 1.0, 1.0]]],
+                                                                       dtype=F64))
+
+
+def test_with_the_distance_the_symmetric_actor_mirrors_delta_and_delta_dot_but_not_the_distance():
+    """(δ, δ̇, D) → (−δ, −δ̇, D): u changes sign; the distance's sets (0 … 2 d) are left as they are."""
+    cfg = QLFISConfig(symmetry="actor")
+    agent = QLFISAgent(cfg, learners=2, keys=rng.learner_keys(3, 2), max_steer=1.0, episodes=100,
+                       distance_range=1.1)
+    assert agent.actor.in_features == 3 and agent.critic.in_features == 4  # (δ, δ̇, D) and (δ, δ̇, D, a)
+    initial = agent.state()["actor.antecedent.centers"][0, 2]
+    torch.testing.assert_close(initial, torch.tensor([0.0, 0.55, 1.1], dtype=F64))
+    agent_begin(agent, torch.tensor([True, True]), torch.tensor([1, 1]))
+    near = transition()
+    near = near._replace(obs=near.obs * torch.tensor([1.0, 1.0, 0.1, 1.0], dtype=F64),
+                         next_obs=near.next_obs * torch.tensor([1.0, 1.0, 0.1, 1.0], dtype=F64))  # D 0.3-0.5 m
+    for _ in range(3):
+        agent_learn(agent, near)
+    state = agent.state()
+    assert state["actor.consequents"].abs().max() > 0
+    obs = torch.tensor([[[0.3, -1.1, 0.2, 0.0], [2.0, 0.4, 0.9, 0.0]]] * 2, dtype=F64)
+    mirrored = obs * torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=F64)
+    torch.testing.assert_close(agent.u(state, mirrored), -agent.u(state, obs))
+    far = obs.clone()
+    far[..., 2] = 5.0
+    assert not torch.allclose(agent.u(state, far), agent.u(state, obs))  # the actor sees D
+    centers = state["actor.antecedent.centers"]  # tuned (eq. (29)), then projected
+    torch.testing.assert_close(centers[:, :2], -centers[:, :2].flip(-1))
+    torch.testing.assert_close(centers[:, 2], torch.tensor([[0.0, 0.55, 1.1]] * 2, dtype=F64), atol=1e-3, rtol=0)
 
 
 @pytest.mark.parametrize("critic_inputs", ["state", "state_action"])

@@ -46,8 +46,16 @@ def test_non_finite_numbers_fail_at_composition_naming_the_key(group, key, value
     (["game.learners=both"], "game.learners must be 'pursuer' or 'evader' (one player learns in case 1; both learn "
                              "in game=case3), got 'both'"),
     (["game=case2", "game.learners=both"], "one player learns in case 2"),
-    (["game=case3", "game.learners=pursuer"], "game.learners must be 'both' (case 3 is the game in which both "
-                                              "players learn), got 'pursuer'"),
+    (["game=case3", "game.learners=pursuer"], "game.learners must be 'both' or 'evader' (case 3 is the game in "
+                                              "which both players learn; 'evader': the evader alone, against the "
+                                              "classical pursuer), got 'pursuer'"),
+    (["game=case3_distance", "game.distance_input=[pursuer,evader]", "game.learners=evader"],
+     "game.distance_input lists the roles that learn with the distance as an input, a subset of ['evader'] "
+     "(game.learners=evader), got 'pursuer'"),
+    (["game=case3_distance", "method=dai"], "game.distance_input=['evader'] needs a method whose actor can take the "
+                                            "distance as an input, one of ['facl', 'qlfis', 'qlfis_robust', "
+                                            "'rgfacl']; got method=dai"),
+    (["game=case3_distance", "game.distance_range=0"], "game.distance_range must be in (0, inf], got 0"),
 ])
 def test_the_learning_roles_must_fit_the_case(overrides, message):
     with pytest.raises(ValueError) as info:

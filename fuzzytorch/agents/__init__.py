@@ -32,17 +32,20 @@ class Method:
     schema: type
     builder: Callable[..., Agent] | None
     runner: Callable[[Any, Path], dict] | None = None
+    distance_input: bool = False  # its builder takes distance_range= (the role also sees the distance D)
 
 
 METHODS: dict[str, Method] = {}
 
 
 def register_method(name: str, schema: type, builder: Callable[..., Agent] | None,
-                    runner: Callable[[Any, Path], dict] | None = None) -> None:
+                    runner: Callable[[Any, Path], dict] | None = None, distance_input: bool = False) -> None:
     """Make ``method=name`` a method: ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
     stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``); ``runner``, if given, trains
-    and evaluates a whole run instead of the trainer (``run(cfg, out_dir)`` hands it the validated config)."""
-    METHODS[name] = Method(schema, builder, runner)
+    and evaluates a whole run instead of the trainer (``run(cfg, out_dir)`` hands it the validated config);
+    ``distance_input``: the builder also takes ``distance_range=`` (``game.distance_input``: the role's actor and
+    critic see the distance ``D`` too)."""
+    METHODS[name] = Method(schema, builder, runner, distance_input)
 
 
 def make_agent(cfg, **kwargs) -> Agent:
@@ -55,12 +58,13 @@ def make_agent(cfg, **kwargs) -> Agent:
 
 
 register_method("classical", ClassicalConfig, None)
-register_method("qlfis", QLFISConfig, QLFISAgent)
-register_method("qlfis_robust", QLFISConfig, QLFISAgent)  # a preset of QLFIS's options (conf/method/qlfis_robust.yaml)
+register_method("qlfis", QLFISConfig, QLFISAgent, distance_input=True)
+# qlfis_robust: a preset of QLFIS's options (conf/method/qlfis_robust.yaml)
+register_method("qlfis_robust", QLFISConfig, QLFISAgent, distance_input=True)
 register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
-register_method("facl", FACLConfig, FACLAgent)
-register_method("rgfacl", RGFACLConfig, RGFACLAgent)
+register_method("facl", FACLConfig, FACLAgent, distance_input=True)
+register_method("rgfacl", RGFACLConfig, RGFACLAgent, distance_input=True)
 register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=run_sb3)
 register_method("sac", SACConfig, NetworkPolicyAgent, runner=run_sb3)
 

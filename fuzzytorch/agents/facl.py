@@ -109,6 +109,8 @@ class FACLAgent(Agent):
         max_steer: the role's steering limit (unused: the critic sees no action, and the game clips the actor).
         episodes: the number of episodes, the "Max. Episodes" of the schedules of eqs. (38)–(39).
         stream: the random stream of the exploration noise (differs per role).
+        distance_range: if given, the actor and the critic also see the distance ``D`` (observation index 2), with
+            ``n_mfs`` sets over ``[0, distance_range]`` (:func:`~fuzzytorch.agents.qlfis.distance_sets`).
 
     Shape:
         - ``act``: observations ``(L, 4)`` -> actions ``(L,)``; ``greedy``: ``(L, *, 4)`` -> ``(L, *)``.
@@ -124,14 +126,15 @@ class FACLAgent(Agent):
 
     def __init__(self, cfg: FACLConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
-                 stream: int = rng.EXPLORATION) -> None:
+                 stream: int = rng.EXPLORATION, distance_range: float | None = None) -> None:
         super().__init__(learners)
         self.cfg = cfg
         self.episodes = episodes
         self.stream = stream
-        self.actor = build_fuzzy_actor(cfg, learners, dtype, device)
+        self.n_inputs = 2 if distance_range is None else 3  # observation[..., :n]: (δ, δ̇) or (δ, δ̇, D)
+        self.actor = build_fuzzy_actor(cfg, learners, dtype, device, distance_range=distance_range)
         self.critic = build_fuzzy_actor(dataclasses.replace(cfg, initial_consequents=0.0), learners, dtype, device,
-                                        output_name="V")
+                                        output_name="V", distance_range=distance_range)
         self.trained = TSK.PARAMETERS if cfg.tune_inputs else ("consequents",)
         zeros = torch.zeros(learners, dtype=dtype, device=device)
         self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners).clone())
@@ -140,10 +143,9 @@ class FACLAgent(Agent):
         self.register_buffer("actor_lr", zeros.clone())  # β
 
     # ------------------------------------------------------------------ the approximators
-    @staticmethod
-    def inputs(obs: Tensor) -> Tensor:
-        """What the actor and the critic see of observations ``(…, 4)``: ``(δ, δ̇)``."""
-        return obs[..., :2]
+    def inputs(self, obs: Tensor) -> Tensor:
+        """What the actor and the critic see of observations ``(…, 4)``: ``(δ, δ̇)``, or ``(δ, δ̇, D)``."""
+        return obs[..., :self.n_inputs]
 
     def u(self, state: State, obs: Tensor) -> Tensor:
         """The actor's steering ``u(δ, δ̇)`` for observations ``(L, *, 4)``."""

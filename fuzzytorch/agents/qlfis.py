@@ -113,15 +113,29 @@ def _sets(n_mfs: int, half_range: float, overlap: float) -> tuple[Tensor, Tensor
     return centers, torch.full((n_mfs,), sigma, dtype=torch.float64)
 
 
+def distance_sets(n_mfs: int, distance_range: float, overlap: float) -> tuple[Tensor, Tensor]:
+    """``n_mfs`` Gaussian sets over the distance ``D`` in ``[0, distance_range]``: centres evenly spaced from 0 to
+    ``distance_range`` (near … far), widths as for δ and δ̇ (``overlap`` × the spacing)."""
+    centers = torch.linspace(0.0, distance_range, n_mfs, dtype=torch.float64)
+    return centers, torch.full((n_mfs,), overlap * distance_range / (n_mfs - 1), dtype=torch.float64)
+
+
 def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, device: torch.device | str,
-                      output_name: str = "u") -> TSK:
-    """The FLC of §5.1: zero-order TSK on (δ, δ̇), ``n_mfs`` sets per input, consequents all ``initial_consequents``."""
+                      output_name: str = "u", distance_range: float | None = None) -> TSK:
+    """The FLC of §5.1: zero-order TSK on (δ, δ̇), ``n_mfs`` sets per input, consequents all ``initial_consequents``;
+    with ``distance_range`` also on the distance ``D`` (:func:`distance_sets`), a third input (§8's future work)."""
     c_d, s_d = _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)
     c_dd, s_dd = _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap)
+    centers, sigmas, names = [c_d, c_dd], [s_d, s_dd], ["delta", "delta_dot"]
+    if distance_range is not None:
+        c_D, s_D = distance_sets(cfg.n_mfs, distance_range, cfg.mf_overlap)
+        centers.append(c_D)
+        sigmas.append(s_D)
+        names.append("D")
     return TSK(
-        2, 1, cfg.n_mfs, learners=learners, centers=torch.stack([c_d, c_dd]), sigmas=torch.stack([s_d, s_dd]),
-        consequents=torch.full((cfg.n_mfs**2, 1), cfg.initial_consequents, dtype=torch.float64),
-        input_names=["delta", "delta_dot"], output_names=[output_name], dtype=dtype, device=device,
+        len(names), 1, cfg.n_mfs, learners=learners, centers=torch.stack(centers), sigmas=torch.stack(sigmas),
+        consequents=torch.full((cfg.n_mfs ** len(names), 1), cfg.initial_consequents, dtype=torch.float64),
+        input_names=names, output_names=[output_name], dtype=dtype, device=device,
     )
 
 
@@ -141,19 +155,27 @@ def episode_schedules(cfg: QLFISConfig, state: State, mask: Tensor, episode: Ten
     return new
 
 
-def mirror_symmetric(params: State, odd: bool = True) -> State:
+def mirror_symmetric(params: State, odd: bool = True, mirrored: tuple[bool, ...] | None = None) -> State:
     """The nearest mirror-symmetric grid TSK: odd, ``f(−x) = −f(x)`` (a controller), or even, ``f(−x) = f(x)``
-    (a value).  Each input's sets are mirrored about 0 (centres ``m_i = −m_{M−1−i}``, equal widths) and each
-    rule's consequent is minus (odd) or equal to (even) its mirror rule's: rule ``r`` ↔ ``R − 1 − r`` in a grid
-    whose sets are ordered from negative to positive.  The game is mirror-symmetric, so (δ, δ̇) → (−δ, −δ̇) maps
-    the best steering u to −u and leaves the value unchanged."""
+    (a value), in the inputs flagged by ``mirrored`` (default: all; an input such as the distance ``D`` is not
+    mirrored).  Each mirrored input's sets are mirrored about 0 (centres ``m_i = −m_{M−1−i}``, equal widths) and
+    each rule's consequent is minus (odd) or equal to (even) its mirror rule's, the rule with the sets of the
+    mirrored inputs reversed (sets ordered from negative to positive).  The game is mirror-symmetric, so
+    (δ, δ̇) → (−δ, −δ̇) maps the best steering u to −u and leaves the value unchanged."""
     out = dict(params)
     k = params["consequents"]
-    out["consequents"] = (k - k.flip(-2)) / 2 if odd else (k + k.flip(-2)) / 2
-    if "antecedent.centers" in params:
-        c, s = params["antecedent.centers"], params["antecedent.sigmas"]
-        out["antecedent.centers"] = (c - c.flip(-1)) / 2
-        out["antecedent.sigmas"] = (s.abs() + s.abs().flip(-1)) / 2
+    c, s = params["antecedent.centers"], params["antecedent.sigmas"]
+    n, m = c.shape[-2:]
+    mirrored = (True,) * n if mirrored is None else tuple(mirrored)
+    if len(mirrored) != n:
+        raise ValueError(f"mirrored must flag each of the {n} inputs, got {len(mirrored)} flags")
+    lead = k.dim() - 2  # (L, R, O): rules at dim lead
+    grid = k.reshape(*k.shape[:lead], *([m] * n), k.shape[-1])
+    flipped = grid.flip([lead + i for i, f in enumerate(mirrored) if f]).reshape(k.shape)
+    out["consequents"] = (k - flipped) / 2 if odd else (k + flipped) / 2
+    flags = torch.tensor(mirrored, device=c.device).view(n, 1)
+    out["antecedent.centers"] = torch.where(flags, (c - c.flip(-1)) / 2, c)
+    out["antecedent.sigmas"] = torch.where(flags, (s.abs() + s.abs().flip(-1)) / 2, s)
     return out
 
 
@@ -172,20 +194,23 @@ class QLFISAgent(Agent):
         max_steer: the role's steering limit (the critic's action sets span it).
         episodes: the "Max. Episodes" of eqs. (38)–(39); from that episode on, η and ξ keep their end values.
         stream: the random stream of the exploration noise (differs per role).
+        distance_range: if given, the actor and the critic also see the distance ``D`` (observation index 2), with
+            ``n_mfs`` sets over ``[0, distance_range]`` (:func:`distance_sets`): §8's "position as an input".
     """
 
     learns = True
 
     def __init__(self, cfg: QLFISConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
-                 stream: int = rng.EXPLORATION) -> None:
+                 stream: int = rng.EXPLORATION, distance_range: float | None = None) -> None:
         super().__init__(learners)
         self.cfg = cfg
         self.episodes = episodes
         self.stream = stream
         self.max_steer = max_steer
-        self.actor = build_fuzzy_actor(cfg, learners, dtype, device)
-        self.critic = self._build_critic(cfg, learners, max_steer, dtype, device)
+        self.n_inputs = 2 if distance_range is None else 3  # observation[..., :n]: (δ, δ̇) or (δ, δ̇, D)
+        self.actor = build_fuzzy_actor(cfg, learners, dtype, device, distance_range=distance_range)
+        self.critic = self._build_critic(cfg, learners, max_steer, dtype, device, distance_range)
         self.actor_trained = TSK.PARAMETERS if cfg.tune_inputs else ("consequents",)
         self.critic_trained = self._critic_trained()
         self.critic_trace = Traces((k, p) for k, p in self.critic.named_parameters() if k in self.critic_trained)
@@ -206,10 +231,15 @@ class QLFISAgent(Agent):
 
     @staticmethod
     def _build_critic(cfg: QLFISConfig, learners: int, max_steer: float, dtype: torch.dtype,
-                      device: torch.device | str) -> nn.Module:
+                      device: torch.device | str, distance_range: float | None = None) -> nn.Module:
         c_d, s_d = _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)
         c_dd, s_dd = _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap)
         centers, sigmas, names = [c_d, c_dd], [s_d, s_dd], ["delta", "delta_dot"]
+        if distance_range is not None:
+            c_D, s_D = distance_sets(cfg.n_mfs, distance_range, cfg.mf_overlap)
+            centers.append(c_D)
+            sigmas.append(s_D)
+            names.append("D")
         if cfg.critic_inputs == "state_action":
             c_u, s_u = _sets(cfg.n_mfs, max_steer, cfg.action_mf_overlap)
             centers.append(c_u)
@@ -220,8 +250,8 @@ class QLFISAgent(Agent):
 
     # ------------------------------------------------------------------ the approximators
     def critic_input(self, obs: Tensor, action: Tensor) -> Tensor:
-        """What the critic sees: (δ, δ̇, a) (``critic_inputs="state_action"``) or (δ, δ̇)."""
-        x = obs[..., :2]
+        """What the critic sees: (δ, δ̇, a) (``critic_inputs="state_action"``) or (δ, δ̇); D after δ̇ if seen."""
+        x = obs[..., :self.n_inputs]
         if self.cfg.critic_inputs == "state_action":
             x = torch.cat([x, action.unsqueeze(-1)], dim=-1)
         return x
@@ -229,14 +259,14 @@ class QLFISAgent(Agent):
     def u(self, state: State, obs: Tensor) -> Tensor:
         """The FLC's steering ``u = FLC(δ, δ̇)``, eq. (33), for observations ``(L, *, 4)`` (squashed to the steering
         limit with ``actor_output="tanh"``)."""
-        return self._squash(self.actor.output(obs[..., :2], sub(state, "actor")).squeeze(-1))
+        return self._squash(self.actor.output(obs[..., :self.n_inputs], sub(state, "actor")).squeeze(-1))
 
     def _squash(self, y: Tensor) -> Tensor:
         return self.max_steer * torch.tanh(y / self.max_steer) if self.cfg.actor_output == "tanh" else y
 
     def actor_output_and_gradients(self, state: State, obs: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
         """``u`` ``(L,)`` and ``∂u/∂φ`` of the actor's parameters (eqs. (25), (28), (29), through the squashing)."""
-        y, dy = self.actor.output_and_gradients(obs[..., :2], sub(state, "actor"))
+        y, dy = self.actor.output_and_gradients(obs[..., :self.n_inputs], sub(state, "actor"))
         if self.cfg.actor_output != "tanh":
             return y, dy
         u = self._squash(y)
@@ -291,13 +321,17 @@ class QLFISAgent(Agent):
         if cfg.bound_consequents:
             actor["consequents"] = actor["consequents"].clamp(-self.max_steer, self.max_steer)
         if cfg.symmetry != "none":
-            actor = mirror_symmetric(actor, odd=True)
+            actor = mirror_symmetric(actor, odd=True, mirrored=self._mirrored(self.n_inputs))
         if cfg.symmetry == "actor_critic":
-            critic = mirror_symmetric(critic, odd=False)
+            critic = mirror_symmetric(critic, odd=False, mirrored=self._mirrored(self.critic.in_features))
         clipped = state["episode_clipped"] + (t.active & (t.action != t.applied)).to(td_error.dtype)
         new = {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"), **prefixed(actor, "actor"),
                "episode_clipped": clipped}
         return new, td_error
+
+    def _mirrored(self, inputs: int) -> tuple[bool, ...]:
+        """Which of a TSK's inputs the mirror (δ, δ̇, a) → (−δ, −δ̇, −a) flips: all but the distance D."""
+        return tuple(i != 2 or self.n_inputs == 2 for i in range(inputs))
 
     def episode_statistics(self, state: State) -> State:
         """``clipped``: the ticks whose exploring action ``u_c`` the game clipped to the steering limit (there the

@@ -37,17 +37,32 @@ class GameConfig:
     capture_radius: float = 0.1
     max_steps: int = 600
     capture: str = "sampled"  # "swept": the closest approach within a step (PursuitEvasion's capture)
+    # The learning roles whose actor and critic also see the distance D (§8's future work, game=case3_distance),
+    # with n_mfs sets over [0, distance_range] m (null: 2 d, twice the turn distance d of eq. (46))
+    distance_input: list[str] = field(default_factory=list)
+    distance_range: float | None = None
 
     def __post_init__(self) -> None:
         check_choice("game", "learners", self.learners, ("pursuer", "evader", "both"))
         try:
-            self.build()
+            game = self.build()
         except ValueError as error:
             raise ValueError(f"game.{error}") from None
-        if (self.learners == "both") != (self.case == 3):  # case 3 *is* case 1's game with both players learning
-            allowed = "'both' (case 3 is the game in which both players learn)" if self.case == 3 else (
+        # case 3 *is* case 1's game with both players learning (or, to test a learned evader alone, the evader)
+        if (self.learners == "pursuer" if self.case == 3 else self.learners == "both"):
+            allowed = ("'both' or 'evader' (case 3 is the game in which both players learn; 'evader': the evader "
+                       "alone, against the classical pursuer)") if self.case == 3 else (
                 f"'pursuer' or 'evader' (one player learns in case {self.case}; both learn in game=case3)")
             raise ValueError(f"game.learners must be {allowed}, got {self.learners!r}")
+        self.distance_input = list(self.distance_input)
+        for role in self.distance_input:
+            if role not in self.learning_roles:
+                raise ValueError(f"game.distance_input lists the roles that learn with the distance as an input, "
+                                 f"a subset of {list(self.learning_roles)} (game.learners={self.learners}), "
+                                 f"got {role!r}")
+        if self.distance_range is None:
+            self.distance_range = 2.0 * game.turn_distance
+        check_range("game", "distance_range", self.distance_range, 0, None, low_open=True)
 
     def build(self) -> PursuitEvasion:
         fields = {f.name for f in dataclasses.fields(PursuitEvasion)}
@@ -167,6 +182,10 @@ class Config:
         check_choice("", "dtype", self.dtype, ("float32", "float64"))
         for k in self.log.learners:
             check_range("log", "learners", k, 0, self.learners - 1)
+        if self.game.distance_input and not METHODS[self.method.name].distance_input:
+            able = sorted(k for k, m in METHODS.items() if m.distance_input)
+            raise ValueError(f"game.distance_input={self.game.distance_input} needs a method whose actor can take "
+                             f"the distance as an input, one of {able}; got method={self.method.name}")
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
         if self.device.startswith("cuda"):
