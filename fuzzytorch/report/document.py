@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from fuzzytorch import paper
+from fuzzytorch.report.evader import is_evader_experiment, section_evader
 from fuzzytorch.report.figures import (
     figure_learning_curves,
     figure_learning_speed,
@@ -352,20 +353,27 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Pa
     problems: list[str] = []
     found = [r for r in collect(sweep, problems) if out.resolve() not in r.path.resolve().parents]
     runs = [r for r in found if r.finished]  # a paused, interrupted or diverged run is listed, never pooled
+    experiments = [r for r in runs if is_evader_experiment(r)]  # their own section, never pooled with case 3
+    runs = [r for r in runs if not is_evader_experiment(r)]
     report = _Report(runs, sweep, out, problems, left_out=[r for r in found if not r.finished])
+    unfinished = len(found) - len(runs) - len(experiments)
     header = (f"# Reproduction of Desouky & Schwartz (2011): report\n\nSweep: `{sweep}` — {len(runs)} finished "
-              f"run(s){f' ({len(found) - len(runs)} left out, not finished)' if len(found) > len(runs) else ''}, "
+              f"run(s){f' ({unfinished} left out, not finished)' if unfinished else ''}"
+              f"{f' and {len(experiments)} of the evader experiment' if experiments else ''}, "
               f"games {', '.join(f'case {c}' for c in report.cases) or 'none'}, methods "
               f"{', '.join(method_label(m) for m in methods_in(runs)) or 'none'}.")
     if not found:
         sections = [header, "_No `results.json` under this directory._"]
-    elif not runs:
+    elif not runs and not experiments:
         sections = [header, report.section_runs(), "_No finished run under this directory._"]
+    elif not runs:
+        sections = [header, section_evader(experiments, out, report.checkpoints), _definitions()]
     else:
         sections = [header, report.section_runs(), report.section_capture_times(), report.section_within_classical(),
                     report.section_learning_time(), report.section_decision_tables(), report.section_memberships(),
                     report.section_paths(), report.section_case3(), report.section_learning_curves(),
-                    report.section_learning_speed(), report.section_problems(), _definitions()]
+                    report.section_learning_speed(), section_evader(experiments, out, report.checkpoints),
+                    report.section_problems(), _definitions()]
     path = out / "report.md"
     path.write_text("\n\n".join(s for s in sections if s) + "\n")
     return path
