@@ -1,6 +1,6 @@
 """Why final QLFIS controllers collapse: per-episode internals of every learner, and the figure of docs/ablation.md.
 
-    python scripts/diagnose_collapse.py --out docs/diagnosis                 # case 1, 64 learners, as printed
+    python scripts/diagnose_collapse.py --out docs/ablation                  # case 1, 64 learners, as printed
     python scripts/diagnose_collapse.py --out /tmp/d --show 7,1 method.tune_inputs=false
 
 It trains QLFIS through the library's engine (compiled, all learners at once) with a diagnostic agent: the

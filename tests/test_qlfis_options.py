@@ -242,10 +242,10 @@ def shares_within_classical(results: dict, tolerance: float = 0.05) -> tuple[int
 
 @pytest.mark.learning
 def test_the_robust_preset_learns_case_1_with_a_reduced_budget(tmp_path):
-    """Case 1, 16 learners (seeds 0-15), 300 episodes, compiled (~30 s).  Measured: the preset puts 8 of 16 final
-    controllers within 5 % of classical at all four Table II starts (the others still flee from a first episode
-    with the evader behind: at this budget they have no time to recover, see docs/ablation.md), the printed method
-    0 of 16.  The bar of 6 fails for the printed method."""
+    """Case 1, 16 learners (seeds 0-15), 300 episodes, compiled (~30 s).  Measured: the preset puts 9 of 16 final
+    controllers within 5 % of classical at all four Table II starts (7 capture from no start yet: the schedules of
+    eqs. (38)-(39) end at episode 300, and at this budget they have no time to recover; at 1000 episodes all 32 of
+    seeds 0-31 are within 5 %), the printed method 0 of 16.  The bar of 6 fails for the printed method."""
     results = run(compose(["method=qlfis_robust", "learners=16", "train.episodes=300", "eval.every=0",
                            "train.progress=false", "train.compile=true"]), tmp_path)
     within, _ = shares_within_classical(results)
@@ -256,8 +256,8 @@ def test_the_robust_preset_learns_case_1_with_a_reduced_budget(tmp_path):
 @pytest.mark.slow
 def test_the_robust_preset_learns_case_1_close_to_classical_every_time(tmp_path):
     """Case 1, 16 learners (seeds 0-15), the paper's 1000 episodes (~1 min).  Measured: 16 of 16 final
-    controllers within 5 % of classical at all four starts, none collapsed (the printed method: 4 of 16 within
-    5 %, 2 collapsed)."""
+    controllers within 5 % of classical at all four starts, none collapsed (the printed method at 32 seeds: see
+    docs/ablation.md)."""
     results = run(compose(["method=qlfis_robust", "learners=16", "eval.every=0", "train.progress=false",
                            "train.compile=true"]), tmp_path)
     within, collapsed = shares_within_classical(results)
