@@ -135,16 +135,20 @@ def table_evader_games(games: Sequence[EvaderGames]) -> str:
                            "learned evader (final), capture time (s)", "learned evaders that turn"], rows)
 
 
-def summary(g: EvaderGames) -> dict[str, float]:
-    """Per learner the mean over starts of its capture time ÷ the LOS evader's (resp. the turning evader's), a
-    game without capture counting as infinitely long; medians over learners, and shares."""
+def summary(g: EvaderGames) -> dict[str, float | None]:
+    """Per learner, the mean over starts of its capture time ÷ the LOS evader's (a game without capture counting
+    as infinitely long), its median over learners; the shares of learners that outlast the LOS evader, that
+    escape (no capture within the time limit) from some start, and that turn from some start.  ``vs_turning``
+    likewise against the turning evader, None where that evader is never caught (its ratio means nothing)."""
     vs_los = np.mean(g.learned / g.los, axis=1)
-    vs_turning = np.mean(g.learned / g.turning, axis=1)
+    caught = np.isfinite(g.turning)
+    vs_turning = np.mean(g.learned[:, caught] / g.turning[caught], axis=1) if caught.any() else None
     return {"learners": float(g.learned.shape[0]), "median_vs_los": float(np.median(vs_los)),
-            "median_vs_turning": float(np.median(vs_turning)),
+            "median_vs_turning": None if vs_turning is None else float(np.median(vs_turning)),
             "share_turn_somewhere": float(g.turned.any(axis=1).mean()),
             "share_longer_than_los": float((vs_los > 1.0 + 1e-9).mean()),
-            "share_longer_than_turning": float((vs_turning > 1.0 + 1e-9).mean())}
+            "share_escape_somewhere": float((~np.isfinite(g.learned)).any(axis=1).mean()),
+            "turning_escapes": int((~caught).sum())}
 
 
 def figure_turns(g: EvaderGames, start: int, path: Path) -> Path:
@@ -193,14 +197,18 @@ def section_evader(runs: Sequence[RunSummary], out: Path, checkpoints: Checkpoin
     rows = []
     for g in games:
         s = summary(g)
-        rows.append([f"{g.run.method}, {_setting(g)}", str(int(s["learners"])),
-                     f"{s['median_vs_los']:.3f}", f"{s['median_vs_turning']:.3f}",
-                     f"{s['share_longer_than_los']:.0%}", f"{s['share_longer_than_turning']:.0%}",
-                     f"{s['share_turn_somewhere']:.0%}"])
-    parts.append("Per learner, the mean over the starts of its capture time ÷ the classical evader's (a game "
-                 "without capture counts as infinitely long); median over learners:")
-    parts.append(markdown_table(["run", "learners", "÷ LOS run-away", "÷ turning evader",
-                                 "longer than LOS", "longer than turning", "turn from some start"], rows))
+        rows.append([f"{g.run.method}, {_setting(g)}", str(int(s["learners"])), f"{s['median_vs_los']:.3f}",
+                     f"{s['share_longer_than_los']:.0%}", f"{s['share_escape_somewhere']:.0%}",
+                     f"{s['share_turn_somewhere']:.0%}",
+                     "— (never caught)" if s["median_vs_turning"] is None else f"{s['median_vs_turning']:.3f}"])
+    escapes = summary(games[0])["turning_escapes"]
+    parts.append("Per learner, the mean over the starts of its capture time ÷ the LOS run-away evader's (a game "
+                 "without capture counts as infinitely long), median over learners; the shares of learners that "
+                 "outlast the LOS evader, that escape from some start, and that turn from some start"
+                 + (f". The turning evader is never caught from {escapes} of the {len(games[0].starts)} starts "
+                    "in this game (60 s limit)" if escapes else "") + ":")
+    parts.append(markdown_table(["run", "learners", "÷ LOS run-away", "outlast LOS", "escape from some start",
+                                 "turn from some start", "÷ turning evader"], rows))
     for i, g in enumerate(games):
         start = int(np.argmax(g.turned.mean(axis=0)))  # the start where most learned evaders turn
         figure = figure_turns(g, start, out / f"evader_turns_{i}.png")
