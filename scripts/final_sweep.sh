@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The README's results: every method x cases 1-3, 32 learners x 1000 episodes, one run at a time (about 45 min on
+# 2 cores with another job beside it), then the evader-with-distance runs and the report.
+#   bash scripts/final_sweep.sh [runs dir]        (default: runs)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-runs}
+F=$OUT/final
+D=$OUT/distance
+r() { name=$1; shift; [ -f "$name/results.json" ] && return 0
+      python train.py "$@" learners=32 train.progress=false hydra.run.dir="$name" > "$name.log" 2>&1; }
+mkdir -p "$F" "$D"
+r "$F/classical_case1" method=classical game=case1
+r "$F/classical_case2" method=classical game=case2
+for m in qlfis qlfis_robust dai qlearning facl rgfacl; do
+  for c in case1 case2 case3; do r "$F/${m}_$c" method=$m game=$c; done
+done
+# §8's future work: the evader that sees the distance D (README, "The evader that learns when to turn")
+for m in qlfis qlfis_robust; do
+  r "$D/${m}_case3_distance_evader" method=$m game=case3_distance game.learners=evader
+  r "$D/${m}_case3_evader" method=$m game=case3 game.learners=evader
+done
+r "$D/qlfis_case3_distance" method=qlfis game=case3_distance
+# Stable-Baselines3 (pip install -e ".[sb3]"): PPO over 16 seeds; SAC over 16 seeds on a reduced budget
+if python -c "import stable_baselines3" 2> /dev/null; then
+  python train.py method=ppo game=case1 learners=16 train.progress=false hydra.run.dir="$F/ppo_case1" > "$F/ppo_case1.log" 2>&1
+  python train.py method=sac game=case1 learners=16 train.episodes=10 eval.every=5 train.progress=false \
+    hydra.run.dir="$F/sac_case1_10ep" > "$F/sac_case1_10ep.log" 2>&1
+fi
+python -m fuzzytorch.report "$F" --out docs/results
+python -m fuzzytorch.report "$D" --out docs/results/evader
