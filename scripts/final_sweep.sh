@@ -22,10 +22,13 @@ for m in qlfis qlfis_robust; do
 done
 r "$D/qlfis_case3_distance" method=qlfis game=case3_distance
 # Stable-Baselines3 (pip install -e ".[sb3]"): PPO over 16 seeds; SAC over 16 seeds on a reduced budget
+sb3() { name=$1; shift; [ -f "$name/results.json" ] && return 0
+        python train.py "$@" learners=16 train.progress=false hydra.run.dir="$name" > "$name.log" 2>&1; }
 if python -c "import stable_baselines3" 2> /dev/null; then
-  python train.py method=ppo game=case1 learners=16 train.progress=false hydra.run.dir="$F/ppo_case1" > "$F/ppo_case1.log" 2>&1
-  python train.py method=sac game=case1 learners=16 train.episodes=10 eval.every=5 train.progress=false \
-    hydra.run.dir="$F/sac_case1_10ep" > "$F/sac_case1_10ep.log" 2>&1
+  sb3 "$F/ppo_case1" method=ppo game=case1
+  sb3 "$F/sac_case1_10ep" method=sac game=case1 train.episodes=10 eval.every=5
+else
+  echo "Stable-Baselines3 is not installed: no PPO/SAC rows (pip install -e '.[sb3]')" >&2
 fi
 python -m fuzzytorch.report "$F" --out docs/results
 python -m fuzzytorch.report "$D" --out docs/results/evader

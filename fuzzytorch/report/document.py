@@ -360,8 +360,8 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Pa
     header = (f"# Reproduction of Desouky & Schwartz (2011): report\n\nSweep: `{sweep}` — {len(runs)} finished "
               f"run(s){f' ({unfinished} left out, not finished)' if unfinished else ''}"
               f"{f' and {len(experiments)} of the evader experiment' if experiments else ''}, "
-              f"games {', '.join(f'case {c}' for c in report.cases) or 'none'}, methods "
-              f"{', '.join(method_label(m) for m in methods_in(runs)) or 'none'}.")
+              f"games {', '.join(sorted({r.game for r in runs + experiments})) or 'none'}, methods "
+              f"{', '.join(method_label(m) for m in methods_in(runs + experiments)) or 'none'}.")
     if not found:
         sections = [header, "_No `results.json` under this directory._"]
     elif not runs and not experiments:
