@@ -1,4 +1,4 @@
-# QLFIS made robust (issue 11, docs/ablation.md): the printed QLFIS (method=qlfis) with four named departures,
+# QLFIS made robust (docs/ablation.md): the printed QLFIS (method=qlfis) with four named departures,
 # each an option of QLFISAgent, and nothing else changed (same eqs. (5), (6), (30), (31), (38), (39), gamma, lambda,
 # sigma_n, initial sets, K = 0):
 #   critic_inputs: state   the critic is a state value V(delta, delta_dot), 9 rules, not Q(s, a): with an
