@@ -1,4 +1,4 @@
-"""QLFIS's departures from the printed method : each option's step checked by hand, bad values refused,
+"""QLFIS's departures from the printed method: each option's step checked by hand, bad values refused,
 the per-episode diagnostics (clipped actions, ``log.learners``), the ablation summary and the robust preset."""
 
 from __future__ import annotations
