@@ -6,7 +6,10 @@ import contextlib
 import io
 import json
 import re
+import sys
+import types
 from pathlib import Path
+from unittest import mock
 
 import pytest
 from conftest import ROOT, compose
@@ -97,3 +100,15 @@ def test_the_fuzzy_layers_example_prints_what_the_readme_shows():
 def test_the_readme_names_no_missing_file():
     for path in re.findall(r"`((?:tests|fuzzytorch|benchmarks|notebooks|docs)/[\w/.]+\.\w+)`", README):
         assert (ROOT / path).exists() or (ROOT / Path(path).parent).exists(), path
+
+
+def test_the_own_agent_example_trains_through_the_engine():
+    """The README's agent, a few episodes eagerly (the compiled path of such an agent: tests/test_engine.py)."""
+    code = _blocks(_section("## Your own agent, at the engine's speed"), "python")[0]
+    code = code.replace("episodes=200,", "episodes=3,").replace("compile=True", "compile=False")
+    module = types.ModuleType("readme_agent_example")  # @dataclass looks its module up in sys.modules
+    printed = io.StringIO()
+    with mock.patch.dict(sys.modules, {module.__name__: module}), contextlib.redirect_stdout(printed):
+        exec(compile(code, "README.md", "exec"), module.__dict__)
+    steps, _, compiled = printed.getvalue().partition(" learner-steps; compiled: ")
+    assert int(steps) > 8 * 3 * 10 and compiled.strip() == "False"
