@@ -6,6 +6,7 @@ import dataclasses
 import fcntl
 import json
 import os
+import pickle
 import random
 import shutil
 import signal
@@ -52,12 +53,14 @@ class _Payload:
 
 
 def _crafted(path: Path, marker: Path) -> Path:
-    """A checkpoint that looks like ours, with a payload in its configuration; proven to run if loaded unsafely."""
-    torch.save({"format": FORMAT, "version": VERSION, "kind": "last", "config": _Payload(marker), "trainer": {}},
-               path)
-    torch.load(path, weights_only=False)  # the unsafe load that fuzzytorch never does: it runs
+    """A checkpoint that looks like ours, with a payload in its configuration; the payload is proven live by
+    unpickling it alone (what any full unpickling of the file would do), never by loading the file unsafely."""
+    pickle.loads(pickle.dumps(_Payload(marker)))
     assert marker.exists()
     marker.unlink()
+    torch.save({"format": FORMAT, "version": VERSION, "kind": "last", "config": _Payload(marker), "trainer": {}},
+               path)
+    assert not marker.exists()  # saving runs nothing
     return path
 
 
