@@ -120,18 +120,22 @@ def distance_sets(n_mfs: int, distance_range: float, overlap: float) -> tuple[Te
     return centers, torch.full((n_mfs,), overlap * distance_range / (n_mfs - 1), dtype=torch.float64)
 
 
+def state_sets(cfg: QLFISConfig, distance_range: float | None = None) -> tuple[list, list, list[str]]:
+    """The initial sets of the state inputs, ``(centres, widths, names)`` per input: δ and δ̇, and with
+    ``distance_range`` the distance ``D`` (:func:`distance_sets`, §8's future work) — the inputs that the actor
+    and the critic share."""
+    inputs = [("delta", _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)),
+              ("delta_dot", _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap))]
+    if distance_range is not None:
+        inputs.append(("D", distance_sets(cfg.n_mfs, distance_range, cfg.mf_overlap)))
+    return [c for _, (c, _) in inputs], [s for _, (_, s) in inputs], [name for name, _ in inputs]
+
+
 def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, device: torch.device | str,
                       output_name: str = "u", distance_range: float | None = None) -> TSK:
     """The FLC of §5.1: zero-order TSK on (δ, δ̇), ``n_mfs`` sets per input, consequents all ``initial_consequents``;
-    with ``distance_range`` also on the distance ``D`` (:func:`distance_sets`), a third input (§8's future work)."""
-    c_d, s_d = _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)
-    c_dd, s_dd = _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap)
-    centers, sigmas, names = [c_d, c_dd], [s_d, s_dd], ["delta", "delta_dot"]
-    if distance_range is not None:
-        c_D, s_D = distance_sets(cfg.n_mfs, distance_range, cfg.mf_overlap)
-        centers.append(c_D)
-        sigmas.append(s_D)
-        names.append("D")
+    with ``distance_range`` also on the distance ``D`` (:func:`state_sets`), a third input."""
+    centers, sigmas, names = state_sets(cfg, distance_range)
     return TSK(
         len(names), 1, cfg.n_mfs, learners=learners, centers=torch.stack(centers), sigmas=torch.stack(sigmas),
         consequents=torch.full((cfg.n_mfs ** len(names), 1), cfg.initial_consequents, dtype=torch.float64),
@@ -173,9 +177,11 @@ def mirror_symmetric(params: State, odd: bool = True, mirrored: tuple[bool, ...]
     grid = k.reshape(*k.shape[:lead], *([m] * n), k.shape[-1])
     flipped = grid.flip([lead + i for i, f in enumerate(mirrored) if f]).reshape(k.shape)
     out["consequents"] = (k - flipped) / 2 if odd else (k + flipped) / 2
-    flags = torch.tensor(mirrored, device=c.device).view(n, 1)
-    out["antecedent.centers"] = torch.where(flags, (c - c.flip(-1)) / 2, c)
-    out["antecedent.sigmas"] = torch.where(flags, (s.abs() + s.abs().flip(-1)) / 2, s)
+    centers, sigmas = (c - c.flip(-1)) / 2, (s.abs() + s.abs().flip(-1)) / 2
+    if not all(mirrored):  # keep the unmirrored inputs' sets (n is at most a handful: no tensor of flags)
+        centers = torch.stack([centers[..., i, :] if f else c[..., i, :] for i, f in enumerate(mirrored)], dim=-2)
+        sigmas = torch.stack([sigmas[..., i, :] if f else s[..., i, :] for i, f in enumerate(mirrored)], dim=-2)
+    out["antecedent.centers"], out["antecedent.sigmas"] = centers, sigmas
     return out
 
 
@@ -211,6 +217,9 @@ class QLFISAgent(Agent):
         self.n_inputs = 2 if distance_range is None else 3  # observation[..., :n]: (δ, δ̇) or (δ, δ̇, D)
         self.actor = build_fuzzy_actor(cfg, learners, dtype, device, distance_range=distance_range)
         self.critic = self._build_critic(cfg, learners, max_steer, dtype, device, distance_range)
+        # which inputs the mirror (δ, δ̇, a) → (−δ, −δ̇, −a) flips: all but the distance D (input 2 when seen)
+        self.actor_mirror = tuple(i != 2 or self.n_inputs == 2 for i in range(self.actor.in_features))
+        self.critic_mirror = tuple(i != 2 or self.n_inputs == 2 for i in range(self.critic.in_features))
         self.actor_trained = TSK.PARAMETERS if cfg.tune_inputs else ("consequents",)
         self.critic_trained = self._critic_trained()
         self.critic_trace = Traces((k, p) for k, p in self.critic.named_parameters() if k in self.critic_trained)
@@ -232,14 +241,7 @@ class QLFISAgent(Agent):
     @staticmethod
     def _build_critic(cfg: QLFISConfig, learners: int, max_steer: float, dtype: torch.dtype,
                       device: torch.device | str, distance_range: float | None = None) -> nn.Module:
-        c_d, s_d = _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)
-        c_dd, s_dd = _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap)
-        centers, sigmas, names = [c_d, c_dd], [s_d, s_dd], ["delta", "delta_dot"]
-        if distance_range is not None:
-            c_D, s_D = distance_sets(cfg.n_mfs, distance_range, cfg.mf_overlap)
-            centers.append(c_D)
-            sigmas.append(s_D)
-            names.append("D")
+        centers, sigmas, names = state_sets(cfg, distance_range)
         if cfg.critic_inputs == "state_action":
             c_u, s_u = _sets(cfg.n_mfs, max_steer, cfg.action_mf_overlap)
             centers.append(c_u)
@@ -321,17 +323,13 @@ class QLFISAgent(Agent):
         if cfg.bound_consequents:
             actor["consequents"] = actor["consequents"].clamp(-self.max_steer, self.max_steer)
         if cfg.symmetry != "none":
-            actor = mirror_symmetric(actor, odd=True, mirrored=self._mirrored(self.n_inputs))
+            actor = mirror_symmetric(actor, odd=True, mirrored=self.actor_mirror)
         if cfg.symmetry == "actor_critic":
-            critic = mirror_symmetric(critic, odd=False, mirrored=self._mirrored(self.critic.in_features))
+            critic = mirror_symmetric(critic, odd=False, mirrored=self.critic_mirror)
         clipped = state["episode_clipped"] + (t.active & (t.action != t.applied)).to(td_error.dtype)
         new = {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"), **prefixed(actor, "actor"),
                "episode_clipped": clipped}
         return new, td_error
-
-    def _mirrored(self, inputs: int) -> tuple[bool, ...]:
-        """Which of a TSK's inputs the mirror (δ, δ̇, a) → (−δ, −δ̇, −a) flips: all but the distance D."""
-        return tuple(i != 2 or self.n_inputs == 2 for i in range(inputs))
 
     def episode_statistics(self, state: State) -> State:
         """``clipped``: the ticks whose exploring action ``u_c`` the game clipped to the steering limit (there the
