@@ -16,6 +16,7 @@ from fuzzytorch.agents.base import Agent, State, Transition, output_and_gradient
 from fuzzytorch.agents.classical import ClassicalAgent, ClassicalConfig
 from fuzzytorch.agents.dai import DaiAgent, DaiConfig
 from fuzzytorch.agents.facl import FACLAgent, FACLConfig
+from fuzzytorch.agents.fql import FQLAgent, FQLConfig
 from fuzzytorch.agents.qlearning import QLearningAgent, QLearningConfig
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 from fuzzytorch.agents.rgfacl import RGFACLAgent, RGFACLConfig
@@ -65,10 +66,12 @@ register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
 register_method("facl", FACLConfig, FACLAgent, distance_input=True)
 register_method("rgfacl", RGFACLConfig, RGFACLAgent, distance_input=True)
+# fql: a discrete action space; its builder takes the role's observation_space= and action_space= (no max_steer=)
+register_method("fql", FQLConfig, FQLAgent)
 register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=run_sb3)
 register_method("sac", SACConfig, NetworkPolicyAgent, runner=run_sb3)
 
 __all__ = ["METHODS", "Agent", "ClassicalAgent", "ClassicalConfig", "DaiAgent", "DaiConfig", "FACLAgent", "FACLConfig",
-           "Method", "NetworkPolicyAgent", "PPOConfig", "QLFISAgent", "QLFISConfig", "QLearningAgent",
-           "QLearningConfig", "RGFACLAgent", "RGFACLConfig", "SACConfig", "State", "Transition", "make_agent",
-           "output_and_gradients", "prefixed", "register_method", "sub"]
+           "FQLAgent", "FQLConfig", "Method", "NetworkPolicyAgent", "PPOConfig", "QLFISAgent", "QLFISConfig",
+           "QLearningAgent", "QLearningConfig", "RGFACLAgent", "RGFACLConfig", "SACConfig", "State", "Transition",
+           "make_agent", "output_and_gradients", "prefixed", "register_method", "sub"]

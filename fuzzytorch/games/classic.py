@@ -90,11 +90,12 @@ class _ClassicControl:
     def _uniforms(self, keys: Tensor, episode: Tensor, low: tuple[float, ...], high: tuple[float, ...]
                   ) -> list[Tensor]:
         """One uniform draw in ``[low[i], high[i])`` per coordinate ``i``, as ``np_random.uniform(low, high)``
-        computes it (``low + (high - low) * u``); counter ``episode * n + i`` of stream ``GAME_START``."""
+        computes it (``low + (high - low) * u``); counter ``episode * n + i`` of stream ``GAME_START``, all ``n``
+        drawn by one call."""
         n = len(low)
-        counter = episode.to(torch.int64) * n
-        return [lo + (hi - lo) * rng.uniform(keys, rng.GAME_START, counter + i, self.dtype)
-                for i, (lo, hi) in enumerate(zip(low, high, strict=True))]
+        counter = episode.to(torch.int64).unsqueeze(-1) * n + torch.arange(n, device=episode.device)
+        u = rng.uniform(keys.unsqueeze(-1), rng.GAME_START, counter, self.dtype).unbind(-1)
+        return [lo + (hi - lo) * u_i for lo, hi, u_i in zip(low, high, u, strict=True)]
 
     def _steps(self, like: Tensor, steps: Tensor | int) -> Tensor:
         return torch.as_tensor(steps, dtype=torch.int64, device=like.device).expand(like.shape).clone()
