@@ -38,18 +38,40 @@ GOLDEN_DAI_WEIGHTS = {
 }
 
 
+RTOL = 64 * torch.finfo(torch.float64).eps
+# The integer bits behind the draws above (seed 3, learners 2, counters (s, s + 5) for s in 0, 7, 1234) of the
+# pursuer's and evader's exploration, ε-greedy and random-action streams: integers, so exact on every CPU.
+GOLDEN_BITS = {1: [[2169728317, 4281254393], [3759423778, 2643034463], [1619612440, 2562429550]],
+               101: [[3818131210, 1297477710], [2410943101, 1058098609], [2557331752, 1080978610]],
+               104: [[1036358215, 725619838], [1507696394, 3108832627], [2333889062, 2039850106]],
+               105: [[1833898565, 1487620270], [2230311459, 2607279199], [1174501512, 1285572156]]}
+
+
+def _golden(values: list) -> torch.Tensor:
+    return torch.tensor(values, dtype=torch.float64)
+
+
+def test_every_stream_draws_the_integer_bits_it_drew_before_the_ids_were_named():
+    keys = rng.learner_keys(3, 2)
+    for stream, golden in GOLDEN_BITS.items():
+        bits = [rng.random_bits(keys, stream, torch.tensor([s, s + 5])).tolist() for s in (0, 7, 1234)]
+        assert bits == golden, stream  # integers: bit for bit
+
+
 @pytest.mark.parametrize("method", ["qlfis", "qlearning", "dai"])
 def test_every_stream_draws_what_it_drew_before_the_ids_were_named(method):
     extra = ["method.epsilon=1.0"] if method == "qlearning" else []  # every action a random one: stream 5 / 105
     trainer = Trainer(to_config(compose(["game=case3", f"method={method}", "learners=2", "seed=3", *extra])))
     for role in ("pursuer", "evader"):
         agent = trainer.agents[role]
-        actions = [agent.act(agent.state(), OBS, torch.tensor([s, s + 5])).tolist() for s in (0, 7, 1234)]
-        assert actions == GOLDEN_ACTIONS[method, role], role  # bit for bit
+        actions = torch.stack([agent.act(agent.state(), OBS, torch.tensor([s, s + 5])) for s in (0, 7, 1234)])
+        # The stream bits are integers, exact on every CPU; a float made from them may differ in its last bit with
+        # the CPU's vector code (libm, FMA), so floats are compared to a few ulps.
+        torch.testing.assert_close(actions, _golden(GOLDEN_ACTIONS[method, role]), rtol=RTOL, atol=0, msg=role)
         if method == "dai":
-            weights = [*agent.critic.hidden_weight[:, :2, :2].flatten().tolist(),
-                       *agent.critic.output_weight[:, :3].flatten().tolist()]
-            assert weights == GOLDEN_DAI_WEIGHTS[role]
+            weights = torch.cat([agent.critic.hidden_weight[:, :2, :2].flatten(),
+                                 agent.critic.output_weight[:, :3].flatten()])
+            torch.testing.assert_close(weights, _golden(GOLDEN_DAI_WEIGHTS[role]), rtol=RTOL, atol=0)
     assert trainer._starts_for(torch.tensor([1, 9])).tolist() == [[-3.75, 8.75], [8.75, -8.75]]
 
 
