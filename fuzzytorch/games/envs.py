@@ -63,7 +63,7 @@ class SingleGame:
             )
         self.arena = arena
         self.min_start_distance = min_start_distance
-        self.evader_start = None if evader_start is None else self.check_start(evader_start)
+        self.evader_start = None if evader_start is None else self.check_apart(self.check_start(evader_start))
         self.classical_pursuer, self.classical_evader = classical_policies(self.game)
 
         if self.evader_start is not None:
@@ -72,6 +72,16 @@ class SingleGame:
         rate = 2.0 * math.pi / self.game.time_step
         self.max_start_distance = farthest  # starts the observation space covers for a whole game
         self.max_distance = farthest + travel
+        largest = float(np.finfo(np.float32).max)
+        if not self.max_distance < largest:
+            raise ValueError(
+                f"pursuer_speed={self.game.pursuer_speed:g} and evader_speed={self.game.evader_speed:g} m/s over "
+                f"{self.game.duration:g} s give distances up to {self.max_distance:.3g} m, more than a float32 "
+                f"observation holds ({largest:.3g}); give speeds whose distances it can hold"
+            )
+        if not rate < largest:
+            raise ValueError(f"time_step={self.game.time_step:g} gives |δ̇| up to 2π/T = {rate:.3g} rad/s, more than "
+                             f"a float32 observation holds ({largest:.3g})")
         self.observation_low = np.array([-math.pi, -rate, 0.0, -math.pi], dtype=np.float32)
         self.observation_high = np.array([math.pi, rate, self.max_distance, math.pi], dtype=np.float32)
 
@@ -82,6 +92,23 @@ class SingleGame:
         if values.shape != (2,) or not np.all(np.isfinite(values)):
             raise ValueError(f"evader_start must be a pair (x, y) of finite numbers, got {start!r}")
         return float(values[0]), float(values[1])
+
+    def check_reset_start(self, start: Any) -> tuple[float, float]:
+        """A start given to ``reset``: a finite pair (:meth:`check_start`), outside the capture radius
+        (:meth:`check_apart`), covered by the observation space (:meth:`check_covered`)."""
+        return self.check_covered(self.check_apart(self.check_start(start)))
+
+    def check_apart(self, start: tuple[float, float]) -> tuple[float, float]:
+        """``start``, or a ValueError if it lies within the capture radius of the pursuer's start: such a game
+        ends before it begins."""
+        px, py = self.game.pursuer_start
+        distance = math.hypot(start[0] - px, start[1] - py)
+        if distance <= self.game.capture_radius:
+            raise ValueError(
+                f"evader_start {start} is {distance:.4g} m from the pursuer's start ({px:g}, {py:g}), within the "
+                f"capture radius ({self.game.capture_radius:g} m): the game would end before it begins"
+            )
+        return start
 
     def check_covered(self, start: tuple[float, float]) -> tuple[float, float]:
         """``start``, or a ValueError if it lies farther from the pursuer than the observation space covers (its
@@ -253,7 +280,7 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
         """Starts a new game; ``options={"evader_start": (x, y)}`` overrides the start for this game."""
         super().reset(seed=seed)
         if options is not None and options.get("evader_start") is not None:
-            start = self.single.check_covered(self.single.check_start(options["evader_start"]))
+            start = self.single.check_reset_start(options["evader_start"])
         else:
             start = self.single.draw_start(self.np_random)
         self._state = self.single.initial_state(start)

@@ -101,7 +101,7 @@ class PursuitEvasionParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
         if options is not None and options.get("evader_start") is not None:
-            start = self.single.check_covered(self.single.check_start(options["evader_start"]))
+            start = self.single.check_reset_start(options["evader_start"])
         else:
             start = self.single.draw_start(self._np_random)
         self._state = self.single.initial_state(start)
