@@ -4,6 +4,7 @@ defaults:
   - base_config
   - game: case1
   - method: qlfis
+  - override hydra/job_logging: stdout
   - _self_
 
 learners: 1
@@ -13,4 +14,12 @@ dtype: float64
 
 hydra:
   job:
+    name: train  # its log: train.log
     chdir: false
+  # Hydra writes nothing into the run directory but the directory: train.py writes .hydra/ (the configuration that
+  # runs) and train.log once the run holds it, so a refused run never touches another run's files
+  output_subdir: null
+  job_logging:
+    formatters:
+      simple:
+        format: '[%(asctime)s][%(name)s][%(levelname)s] - %(message)s'

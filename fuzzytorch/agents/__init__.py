@@ -19,7 +19,7 @@ from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 from fuzzytorch.agents.qlearning import QLearningAgent, QLearningConfig
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 from fuzzytorch.agents.rgfacl import RGFACLAgent, RGFACLConfig
-from fuzzytorch.agents.sb3 import NetworkPolicyAgent, PPOConfig, SACConfig, run_sb3
+from fuzzytorch.agents.sb3 import SB3_RUNNER, NetworkPolicyAgent, PPOConfig, SACConfig, check_sb3_run
 
 
 @dataclass(frozen=True)
@@ -31,21 +31,24 @@ class Method:
 
     schema: type
     builder: Callable[..., Agent] | None
-    runner: Callable[[Any, Path], dict] | None = None
+    runner: Callable[[Any, Path], dict] | str | None = None
     distance_input: bool = False  # its builder takes distance_range= (the role also sees the distance D)
+    check: Callable[[Any], object] | None = None  # check(cfg) on the whole configuration; raises ValueError
 
 
 METHODS: dict[str, Method] = {}
 
 
 def register_method(name: str, schema: type, builder: Callable[..., Agent] | None,
-                    runner: Callable[[Any, Path], dict] | None = None, distance_input: bool = False) -> None:
+                    runner: Callable[[Any, Path], dict] | str | None = None, distance_input: bool = False,
+                    check: Callable[[Any], object] | None = None) -> None:
     """Make ``method=name`` a method: ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
     stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``); ``runner``, if given, trains
     and evaluates a whole run instead of the trainer (``run(cfg, out_dir)`` hands it the validated config);
     ``distance_input``: the builder also takes ``distance_range=`` (``game.distance_input``: the role's actor and
-    critic see the distance ``D`` too)."""
-    METHODS[name] = Method(schema, builder, runner, distance_input)
+    critic see the distance ``D`` too); ``check(cfg)``, if given, refuses at composition (``ValueError``) a whole
+    configuration the method cannot run."""
+    METHODS[name] = Method(schema, builder, runner, distance_input, check)
 
 
 def make_agent(cfg, **kwargs) -> Agent:
@@ -65,8 +68,9 @@ register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
 register_method("facl", FACLConfig, FACLAgent, distance_input=True)
 register_method("rgfacl", RGFACLConfig, RGFACLAgent, distance_input=True)
-register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=run_sb3)
-register_method("sac", SACConfig, NetworkPolicyAgent, runner=run_sb3)
+# SB3 trains outside the engine: its runner is training's, named here (imported only when a run needs it)
+register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=SB3_RUNNER, check=check_sb3_run)
+register_method("sac", SACConfig, NetworkPolicyAgent, runner=SB3_RUNNER, check=check_sb3_run)
 
 __all__ = ["METHODS", "Agent", "ClassicalAgent", "ClassicalConfig", "DaiAgent", "DaiConfig", "FACLAgent", "FACLConfig",
            "Method", "NetworkPolicyAgent", "PPOConfig", "QLFISAgent", "QLFISConfig", "QLearningAgent",

@@ -2,10 +2,10 @@
 ".[sb3]"``).
 
 SB3 owns its training loop, so these methods do not run through the engine: each registers a **runner**
-(:func:`run_sb3`, which imports SB3 only when called) that trains one SB3 model per learner (seed ``seed + k``)
-on ``fuzzytorch/PursuitEvasion-v0`` against the classical opponent, from the trainer's training starts, for the
-same episodes budget, and writes the trainer's ``results.json``, checkpoints and TensorBoard charts
-(:mod:`fuzzytorch.training.sb3`).  What the rest of the library sees of a trained model is
+(:data:`SB3_RUNNER`, training's ``run_sb3``, imported only when a run needs it) that trains one SB3 model per
+learner (seed ``seed + k``) on ``fuzzytorch/PursuitEvasion-v0`` against the classical opponent, from the trainer's
+training starts, for the same episodes budget, and writes the trainer's ``results.json``, checkpoints and
+TensorBoard charts (:mod:`fuzzytorch.training.sb3`). What the rest of the library sees of a trained model is
 :class:`NetworkPolicyAgent`: the deterministic policies of the ``L`` models as one batched network, so that the
 periodic greedy selection, the evaluation, ``best.pt`` and the report treat them as any other method.
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -26,6 +25,8 @@ from torch import Tensor, nn
 from fuzzytorch import rng
 from fuzzytorch._checks import check_range
 from fuzzytorch.agents.base import Agent, State, sub
+
+SB3_RUNNER = "fuzzytorch.training.sb3:run_sb3"  # the runner's name: agents never import training
 
 
 def _check_net_arch(net_arch: list[int]) -> None:
@@ -212,7 +213,8 @@ class NetworkPolicyAgent(Agent):
 
 
 def check_sb3_run(cfg: Any) -> str:
-    """The learning role of an SB3 run (a validated ``Config``), or a ValueError saying why SB3 cannot run it."""
+    """The learning role of an SB3 run (a ``Config``), or a ValueError saying why SB3 cannot run it (the
+    configuration calls it at composition)."""
     if cfg.game.learners == "both":
         raise ValueError(f"method={cfg.method.name} trains one role against the classical opponent "
                          f"(Stable-Baselines3 has no two-learner game here): set game.learners=pursuer or evader")
@@ -220,17 +222,3 @@ def check_sb3_run(cfg: Any) -> str:
         raise ValueError(f"method={cfg.method.name} runs cannot be paused or resumed (train.stop_after, resume): "
                          f"SB3's optimiser and replay buffer are not in the checkpoint")
     return cfg.game.learners
-
-
-def run_sb3(cfg: Any, out_dir: Path) -> dict:
-    """The runner of ``method=ppo`` and ``method=sac``: :func:`fuzzytorch.training.sb3.run_sb3`, after checking the
-    configuration and that Stable-Baselines3 is installed (the base install does not need it)."""
-    check_sb3_run(cfg)
-    try:
-        from fuzzytorch.training.sb3 import run_sb3 as run
-    except ModuleNotFoundError as error:
-        if error.name is None or not error.name.startswith("stable_baselines3"):
-            raise
-        raise ModuleNotFoundError(f"method={cfg.method.name} needs Stable-Baselines3: pip install -e \".[sb3]\"",
-                                  name=error.name) from error
-    return run(cfg, out_dir)

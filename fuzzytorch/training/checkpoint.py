@@ -8,37 +8,31 @@
   checkpoint or the new one, never half of one, and two writers never share a temporary file.
 - **Reading** (:func:`read_checkpoint`): a missing, empty, truncated, foreign, crafted or older file raises
   :class:`CheckpointError`, one line that names the file and what is wrong.
-- **Resuming** (:func:`resume_config`, :func:`check_resumable`): a checkpoint continues its own run, with its own
-  configuration; only the settings in :data:`RESUMABLE` may change (the budget may grow).
+- **Content checks** (:func:`check_training_state`): every tensor's dtype, shape and finiteness against the
+  configuration of the run it resumes, before anything runs.
+
+What may resume with which settings is the configuration's business (:mod:`fuzzytorch.training.config`).
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import os
 import pickle
 import re
-import tempfile
 import warnings
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
 
-from fuzzytorch.training.config import Config, config_from_dict, to_config
+from fuzzytorch._io import write_with
 
 if TYPE_CHECKING:
     from fuzzytorch.training.loop import Trainer
 
 FORMAT = "fuzzytorch.checkpoint"
 VERSION = 1
-# The settings a resumed run may change; every other one is part of what the learners learned.  train.episodes may
-# only grow; the learning-rate schedule keeps its length (train.schedule_episodes) so that a grown run continues as
-# the same run would have.
-RESUMABLE = ("train.episodes", "train.stop_after", "train.checkpoint_every", "train.progress", "train.chunk",
-             "train.compile", "eval.positions", "log.*", "device", "resume")
 _ZIP_MAGIC = b"PK\x03\x04"  # torch.save writes a zip archive
 
 
@@ -52,18 +46,9 @@ class CheckpointError(ValueError):
 
 # ---------------------------------------------------------------------------------------------- writing
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
-    """Write ``payload`` to ``path`` atomically, through a uniquely named temporary file in the same directory."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as file:
-            torch.save(payload, file)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``payload`` to ``path`` atomically, through a uniquely named temporary file in the same directory
+    (:func:`fuzzytorch._io.write_with`: never through a planted link)."""
+    write_with(path, lambda file: torch.save(payload, file))
 
 
 def checkpoint_payload(trainer: Trainer, best: bool = False) -> dict:
@@ -89,6 +74,8 @@ def read_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
         raise CheckpointError(path, "no such file")
     if path.is_dir():
         raise CheckpointError(path, "is a directory; give the checkpoint file in it (last.pt)")
+    if not path.is_file():
+        raise CheckpointError(path, "is not a regular file (a FIFO, a socket or a device), not a checkpoint")
     try:
         with path.open("rb") as file:
             head = file.read(len(_ZIP_MAGIC))
@@ -119,135 +106,85 @@ def read_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if payload.get("version") != VERSION:
         raise CheckpointError(path, f"has format version {payload.get('version')!r}; this fuzzytorch reads "
                                     f"version {VERSION}")
-    try:
-        config_from_dict(payload["config"])
-    except (KeyError, TypeError, ValueError) as error:
-        raise CheckpointError(path, f"holds a configuration this version cannot use ({error})") from None
+    if not isinstance(payload.get("config"), dict) or not isinstance(payload.get("trainer"), dict):
+        raise CheckpointError(path, "is damaged: it holds no configuration or no training state")
     return payload
 
 
-def load_trainer(checkpoint: str | os.PathLike, map_location: str = "cpu") -> Trainer:
-    """The trainer of a finished (or paused) run, rebuilt from its ``last.pt`` or ``best.pt``.
-
-    From ``best.pt`` the learned roles' actors are the best controllers seen during training.  Use it to look at a
-    run: ``trainer.agents["pursuer"].actor.decision_table()``, ``trainer.evaluate(...)``, paths, figures.  A file
-    that is not such a checkpoint raises :class:`CheckpointError`.
-    """
-    from fuzzytorch.training.loop import Trainer
-
-    payload = read_checkpoint(checkpoint, map_location)
-    cfg = config_from_dict(payload["config"])
-    cfg.device = map_location
-    trainer = Trainer(cfg)
-    load_training_state(trainer, payload, checkpoint)
-    for role, controller in payload.get("best_actor", {}).items():
-        trainer.agents[role].load_state(controller)
-    return trainer
-
-
-def load_training_state(trainer: Trainer, payload: dict, path: str | os.PathLike) -> None:
-    """Put the training state of ``payload`` (a checkpoint of ``path``) into ``trainer``; a state that does not
-    fit it raises :class:`CheckpointError`."""
+def completed_episodes(payload: dict, path: str | os.PathLike = "checkpoint") -> int:
+    """Episodes that every learner of the checkpoint still training (not diverged) had finished; counters that do
+    not fit together raise :class:`CheckpointError`."""
     try:
-        trainer.load_state_dict(payload["trainer"])
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise CheckpointError(path, f"its training state does not fit this run ({type(error).__name__}: "
+        counters = payload["trainer"]["counters"]
+        alive = ~counters["frozen"]
+        done = counters["episode"] - 1
+        return int(done[alive].min()) if bool(alive.any()) else int(done.min())
+    except (KeyError, TypeError, IndexError, RuntimeError) as error:
+        raise CheckpointError(path, f"is damaged: its counters do not fit together ({type(error).__name__}: "
                                     f"{str(error).splitlines()[0] if str(error) else ''})") from None
 
 
-def completed_episodes(payload: dict) -> int:
-    """Episodes that every learner of the checkpoint still training (not diverged) had finished."""
-    counters = payload["trainer"]["counters"]
-    alive = ~counters["frozen"]
-    done = counters["episode"] - 1
-    return int(done[alive].min()) if bool(alive.any()) else int(done.min())
-
-
-# ---------------------------------------------------------------------------------------------- resuming
-def _flat(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+# ---------------------------------------------------------------------------------------------- the content
+# Tensors whose values are structure (rule tables, learner keys): they must equal what the configuration builds.
+_STRUCTURE = ("rule_index", "input_index", "keys")
+# Tensors of nonzero values (Gaussian widths: a learned width may change sign, never reach 0; not their eligibility
+# traces) and of values >= 0 (learning rates, noise, counts).
+_NONZERO = ("sigmas",)
+_NON_NEGATIVE = ("_lr", "noise_std", "alpha", "epsilon", "steps", "lengths")
+def _tensors(tree: Any, prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out.update(_flat(value, name + "."))
-        else:
-            out[name] = value
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            out.update(_tensors(value, f"{prefix}{key}."))
+    elif isinstance(tree, torch.Tensor):
+        out[prefix[:-1]] = tree
     return out
 
 
-def _resumable(key: str) -> bool:
-    return any(key == k or (k.endswith(".*") and key.startswith(k[:-1])) for k in RESUMABLE)
+def _by_design(name: str) -> bool:
+    """Float tensors that hold NaN or inf by design: the records of episodes not played yet, the best scores not
+    set yet, the evaluation rounds in flight."""
+    parts = name.split(".")
+    return (name.startswith(("records.", "pending")) or (parts[0] == "best" and parts[-1] == "score"))
 
 
-def schedule_length(cfg: Config) -> int:
-    """The "Max. Episodes" of eqs. (38)–(39): ``train.schedule_episodes``, or ``train.episodes`` when unset."""
-    return cfg.train.schedule_episodes or cfg.train.episodes
+def check_training_state(state: Any, template: dict, episodes: int, path: str | os.PathLike) -> None:
+    """Refuse, in one line naming the tensor, a checkpoint's training state that does not fit the run it resumes.
 
-
-def check_resumable(payload: dict, cfg: Config, path: str | os.PathLike) -> None:
-    """Refuse, naming the setting, a configuration that the checkpoint in ``payload`` cannot continue.
-
-    Allowed: the settings in :data:`RESUMABLE`, with ``train.episodes`` at least the checkpoint's and
-    ``train.stop_after`` beyond the episodes already played; the learning-rate schedule must keep its length.
+    ``template`` is the state a fresh trainer of the run's configuration holds (``Trainer.state_dict()``); every
+    tensor of it must be in ``state`` with its dtype and shape (the per-episode records: ``episodes`` columns, the
+    checkpoint's budget), structural tensors (rule tables, learner keys) equal, the learners' parameters and games
+    finite, Gaussian widths nonzero, learning rates and counters non-negative, and the episode counters in
+    ``[1, episodes + 1]``.  Raises :class:`CheckpointError`.
     """
-    if payload.get("kind") == "best":
-        raise CheckpointError(path, "is a best.pt (each learner's best controller, to look at); resume from the "
-                                    "run's last.pt")
-    saved_cfg = config_from_dict(payload["config"])
-    saved, current = _flat(dataclasses.asdict(saved_cfg)), _flat(dataclasses.asdict(cfg))
-    changed = [k for k in sorted(saved.keys() | current.keys())
-               if not _resumable(k) and k != "train.schedule_episodes" and saved.get(k) != current.get(k)]
-    if changed:
-        differences = ", ".join(f"{k}={saved.get(k)!r} there, {current.get(k)!r} here" for k in changed)
-        raise CheckpointError(path, f"cannot resume a run with other settings: {differences}. A checkpoint "
-                                    f"continues its own run; only {', '.join(RESUMABLE)} may change")
-    if cfg.train.episodes < saved_cfg.train.episodes:
-        raise CheckpointError(path, f"train.episodes={cfg.train.episodes} is below the checkpoint's "
-                                    f"{saved_cfg.train.episodes}: a budget can grow on resume, not shrink")
-    if schedule_length(cfg) != schedule_length(saved_cfg):
-        raise CheckpointError(path, f"train.schedule_episodes: the checkpoint's learning rates (eqs. (38)-(39)) "
-                                    f"decrease over {schedule_length(saved_cfg)} episodes, this run's over "
-                                    f"{schedule_length(cfg)}; pass train.schedule_episodes="
-                                    f"{schedule_length(saved_cfg)} to grow the budget (train.py's resume= does)")
-    done = completed_episodes(payload)
-    if cfg.train.stop_after is not None and cfg.train.stop_after <= done:
-        raise CheckpointError(path, f"train.stop_after={cfg.train.stop_after}, but the checkpoint has played "
-                                    f"{done} episodes already; give a later stop or none")
+    if not isinstance(state, dict):
+        raise CheckpointError(path, "holds no training state")
+    found = _tensors(state)
+    for name, expected in _tensors(template).items():
+        if name.startswith(("pending", "records.watched", "records.agent_stats", "rng.torch")):
+            continue  # their shape follows the run's history
+        value = found.get(name)
+        if value is None:
+            raise CheckpointError(path, f"is damaged: its training state lacks the tensor {name}")
+        shape = tuple(expected.shape)
+        if name.startswith("records."):
+            shape = (shape[0], episodes, *shape[2:])
+        if value.dtype != expected.dtype or tuple(value.shape) != shape:
+            raise CheckpointError(path, f"is damaged or of another run: {name} is {value.dtype} of shape "
+                                        f"{list(value.shape)}, this run's is {expected.dtype} of shape {list(shape)}")
+        leaf = name.rsplit(".", 1)[-1]
+        if leaf in _STRUCTURE and not torch.equal(value.cpu(), expected.cpu()):
+            raise CheckpointError(path, f"is damaged or of another run: {name} differs from what this run's "
+                                        "configuration builds")
+        if value.is_floating_point() and not _by_design(name) and not bool(torch.isfinite(value).all()):
+            raise CheckpointError(path, f"is damaged: {name} holds NaN or infinite values")
+        if leaf in _NONZERO and "trace" not in name and not bool((value != 0).all()):
+            raise CheckpointError(path, f"is damaged: {name} (Gaussian widths) must be nonzero, holds 0")
+        if leaf.endswith(_NON_NEGATIVE) and value.dtype != torch.bool and not bool((value >= 0).all()):
+            raise CheckpointError(path, f"is damaged: {name} must be >= 0, holds {float(value.min()):g}")
+    episode = found.get("counters.episode")
+    if episode is not None and not bool(((episode >= 1) & (episode <= episodes + 1)).all()):
+        raise CheckpointError(path, f"is damaged: counters.episode must lie in [1, {episodes + 1}] (the episode "
+                                    f"being played), holds {episode.tolist()[:8]}")
 
 
-def resume_config(checkpoint: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Config:
-    """The configuration that continues the run of ``checkpoint``: its own, with ``overrides`` on top.
-
-    ``overrides`` maps dotted keys to values (``{"train.episodes": 2000}``); ``"game"`` and ``"method"`` map to a
-    config group's name, which must be the checkpoint's.  The checkpoint's pause (``train.stop_after``) is not
-    carried over, and its learning-rate schedule keeps its length when the budget grows
-    (``train.schedule_episodes``), so the resumed run is the run that a larger budget would have given.  Raises
-    :class:`CheckpointError` for a bad file or a change :func:`check_resumable` refuses.
-
-    Examples::
-
-        cfg = resume_config("outputs/2026-01-01/12-00-00/last.pt", {"train.episodes": 2000})
-        run(cfg, "outputs/2026-01-01/12-00-00")
-    """
-    from omegaconf import OmegaConf
-
-    from fuzzytorch.agents import METHODS
-
-    payload = read_checkpoint(checkpoint)
-    data = copy.deepcopy(payload["config"])
-    data["train"]["schedule_episodes"] = data["train"]["schedule_episodes"] or data["train"]["episodes"]
-    data["train"]["stop_after"] = None
-    data["resume"] = str(checkpoint)
-    conf = OmegaConf.structured(Config)
-    conf.method = OmegaConf.structured(METHODS[data["method"]["name"]].schema)
-    conf = OmegaConf.merge(conf, data)
-    for key, value in (overrides or {}).items():
-        if key in ("game", "method"):
-            if value != data[key]["name"]:
-                raise CheckpointError(checkpoint, f"is a checkpoint of {key}={data[key]['name']}, not "
-                                                  f"{key}={value}; a checkpoint continues its own run")
-        elif key != "resume":
-            OmegaConf.update(conf, key, value, merge=False)
-    cfg = to_config(conf)
-    check_resumable(payload, cfg, checkpoint)
-    return cfg

@@ -1,14 +1,19 @@
 """Typed configuration: the schemas behind ``conf/`` (Hydra structured configs) and their validation.
 
-Every section is a dataclass whose ``__post_init__`` checks ranges and raises ``ValueError("<key> must be in
-<range>, got <value>")``; ``OmegaConf.to_object`` runs them right after composition, before anything is built.
-Unknown keys are rejected by Hydra itself (the schemas are in struct mode).
+The one owner of a run's configuration: composition (:func:`to_config`), the rebuild from a checkpoint's dict
+(:func:`config_from_dict`), the resume merge (:func:`resume_config`, :func:`check_resumable`) and the resolved
+defaults (:attr:`TrainConfig.schedule_length`).  Every section is a dataclass whose ``__post_init__`` checks ranges
+and raises ``ValueError("<key> must be in <range>, got <value>")``; ``OmegaConf.to_object`` runs them right after
+composition, before anything is built, and :data:`BOUNDS` adds the physical and numerical limits of a run.  An
+unknown key (``+train.epsiodes=5``) is refused, naming the nearest known one.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +23,7 @@ from fuzzytorch import paper
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
+from fuzzytorch.training.checkpoint import CheckpointError, completed_episodes, read_checkpoint
 
 
 @dataclass
@@ -107,6 +113,11 @@ class TrainConfig:
         check_range("train", "checkpoint_every", self.checkpoint_every, 1, None)
         check_range("train", "chunk", self.chunk, 1, 4096)
 
+    @property
+    def schedule_length(self) -> int:
+        """The "Max. Episodes" of eqs. (38)–(39): ``schedule_episodes``, or ``episodes`` when unset."""
+        return self.schedule_episodes or self.episodes
+
 
 @dataclass
 class EvalConfig:
@@ -159,6 +170,42 @@ class LogConfig:
         self.learners = list(self.learners)
 
 
+MAX_LEARNERS = 1 << 20
+MAX_EXTENT = 1e4  # metres: the farthest start (training or evaluation) from the origin
+MAX_LEARNING_RATE = 1e6  # already every learner diverges, visibly; far beyond, the updates overflow to inf or NaN
+_LEARNING_RATE = ("beyond, a TD step overflows the float range and the learners learn nothing instead of diverging "
+                  "visibly; a sane one is at most 1")
+# Physical and numerical bounds of a run's settings beyond each section's own ranges, checked at composition:
+# key -> (low, high, low end open, why).  Past them a float overflows (speed × time step, the distances), or the
+# game or the learner means nothing (every action clipped, a step across the whole field); a method without the key
+# is not concerned.
+BOUNDS: dict[str, tuple[float, float, bool, str]] = {
+    "game.time_step": (0.0, 1.0, True, "seconds per step; beyond 1 s the cars jump past the capture radius and "
+                                       "the sampled dynamics of §6.1 (T = 0.1 s) mean nothing"),
+    "game.pursuer_speed": (0.0, 1e3, True, "m/s; faster, a car crosses the whole field in one step"),
+    "game.evader_speed": (0.0, 1e3, True, "m/s; faster, a car crosses the whole field in one step"),
+    "game.pursuer_wheelbase": (0.0, 1e3, True, "metres"),
+    "game.evader_wheelbase": (0.0, 1e3, True, "metres"),
+    "game.capture_radius": (0.0, 1e3, True, "metres"),
+    "game.max_steps": (1, 1e6, False, "steps per episode; the records hold one value per step"),
+    "game.distance_range": (0.0, 2 * MAX_EXTENT, True, "metres, within the farthest start"),
+    "train.start_extent": (0.0, MAX_EXTENT, True, "metres: the training starts' square; farther, the distances "
+                                                  "lose the precision the sets need"),
+    "method.exploration_std": (0.0, math.pi, True, "radians of steering noise; beyond π nearly every exploring "
+                                                   "action is clipped to ±u_max and exploration stops meaning "
+                                                   "anything"),
+    "method.critic_lr_start": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
+    "method.critic_lr_end": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
+    "method.actor_lr_start": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
+    "method.actor_lr_end": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
+    "method.learning_rate": (0.0, 1.0, True, "Adam's step size"),
+    "method.delta_range": (0.0, 2 * math.pi, True, "radians: δ lies in [-π, π)"),
+    "method.delta_dot_range": (0.0, 1e3, True, "rad/s"),
+    "method.initial_consequents": (-1e3, 1e3, False, "radians of steering; the game clips at ±u_max"),
+    "method.initial_q": (-1e6, 1e6, False, "a return; the rewards lie in [-1, 1]"),
+}
+
+
 @dataclass
 class Config:
     """The whole run: ``python train.py game=case2 method=qlfis learners=32 seed=0``."""
@@ -177,7 +224,7 @@ class Config:
     def __post_init__(self) -> None:
         if self.method is MISSING or self.method == MISSING:  # built in code without a method: QLFIS
             self.method = QLFISConfig()
-        check_range("", "learners", self.learners, 1, 1 << 20)
+        check_range("", "learners", self.learners, 1, MAX_LEARNERS)
         check_range("", "seed", self.seed, 0, (1 << 31) - 1)
         check_choice("", "dtype", self.dtype, ("float32", "float64"))
         for k in self.log.learners:
@@ -193,7 +240,11 @@ class Config:
 
             if not torch.cuda.is_available():
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
+        check = METHODS[self.method.name].check if self.method.name in METHODS else None
+        if check is not None:
+            check(self)
         self._check_finite()
+        self._check_bounds()
         self._check_starts()
 
     def _check_finite(self) -> None:
@@ -204,6 +255,22 @@ class Config:
                 value = getattr(node, f.name)
                 if isinstance(value, float) and not math.isfinite(value):
                     raise ValueError(f"{section}.{f.name} must be a finite number, got {value!r}")
+
+    def _check_bounds(self) -> None:
+        """:data:`BOUNDS`: the physical and numerical limits of a run, each with its reason."""
+        for key, (low, high, low_open, why) in BOUNDS.items():
+            section, name = key.split(".")
+            value = getattr(getattr(self, section), name, None)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            if not (value > low if low_open else value >= low) or value > high:
+                left = "(" if low_open else "["
+                raise ValueError(f"{key} must be in {left}{low:g}, {high:g}] ({why}), got {value!r}")
+        for key in ("positions", "select_positions"):
+            for x, y in getattr(self.eval, key) or []:
+                if max(abs(x), abs(y)) > MAX_EXTENT:
+                    raise ValueError(f"eval.{key} must lie within ±{MAX_EXTENT:g} m of the origin (the game's "
+                                     f"distances must stay floats its sets resolve), got [{x:g}, {y:g}]")
 
     def _check_starts(self) -> None:
         """No reported or selection start within the capture radius of the pursuer's start: such a game ends
@@ -237,8 +304,8 @@ def register_configs() -> None:
 
 def command_line_overrides(cfg: Any) -> dict[str, Any]:
     """The settings this Hydra job's command line gave, as ``{dotted key: value}`` (values as composed, so typed),
-    config groups as ``{"game": "case2"}``: what :func:`~fuzzytorch.training.checkpoint.resume_config` puts on
-    top of a checkpoint's configuration."""
+    config groups as ``{"game": "case2"}``: what :func:`resume_config` puts on top of a checkpoint's
+    configuration."""
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
@@ -254,25 +321,179 @@ def command_line_overrides(cfg: Any) -> dict[str, Any]:
     return out
 
 
+SECTIONS = {"game": GameConfig, "train": TrainConfig, "eval": EvalConfig, "log": LogConfig}
+
+
+def known_keys(method: str | None = None) -> list[str]:
+    """Every setting's dotted key (``train.episodes``), the method's for ``method`` (or every method's)."""
+    keys = [f.name for f in dataclasses.fields(Config)]
+    keys += [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)]
+    schemas = [METHODS[method].schema] if method in METHODS else [m.schema for m in METHODS.values()]
+    keys += sorted({f"method.{f.name}" for schema in schemas for f in dataclasses.fields(schema)})
+    return keys
+
+
+def nearest(name: str, choices: list[str]) -> str | None:
+    """The choice closest to a mistyped ``name`` (None if none is close)."""
+    import difflib
+
+    leaf = {c.rsplit(".", 1)[-1]: c for c in choices}
+    match = difflib.get_close_matches(name, choices, n=1, cutoff=0.6) or [
+        leaf[m] for m in difflib.get_close_matches(name.rsplit(".", 1)[-1], list(leaf), n=1, cutoff=0.6)]
+    return match[0] if match else None
+
+
+def unknown_key_message(key: str, method: str | None = None) -> str:
+    """``"<key> is not a setting; did you mean <nearest>?"`` (or the settings of its section)."""
+    known = known_keys(method)
+    guess = nearest(key, known)
+    if guess is not None:
+        return f"{key} is not a setting; did you mean {guess}?"
+    section = key.split(".", 1)[0]
+    siblings = [k for k in known if k.startswith(section + ".")]
+    hint = f"the settings of {section} are {', '.join(siblings)}" if siblings else "see conf/config.yaml"
+    return f"{key} is not a setting ({hint})"
+
+
+def check_known_keys(data: dict) -> None:
+    """Refuse a composed configuration (as a plain dict) holding a key no schema has (``+train.epsiodes=5``,
+    ``+foo=1``), naming the nearest known key."""
+    method = data.get("method", {}).get("name") if isinstance(data.get("method"), dict) else None
+    known = set(known_keys(method))
+    for key, value in data.items():
+        if key == "hydra":
+            continue
+        if key not in known:
+            raise ValueError(unknown_key_message(key, method))
+        if isinstance(value, dict) and key in (*SECTIONS, "method"):
+            for sub in value:
+                if f"{key}.{sub}" not in known:
+                    raise ValueError(unknown_key_message(f"{key}.{sub}", method))
+
+
 def to_config(cfg: Any) -> Config:
-    """A composed ``DictConfig`` (or a ``Config``) as a validated :class:`Config` of plain dataclasses."""
+    """A composed ``DictConfig`` (or a ``Config``) as a validated :class:`Config` of plain dataclasses; a key no
+    schema has, or a value out of range, raises ``ValueError`` naming it."""
     if isinstance(cfg, Config):
         return cfg
     from omegaconf import OmegaConf
 
+    check_known_keys(OmegaConf.to_container(cfg, resolve=False))
     obj = OmegaConf.to_object(cfg)
     if isinstance(obj, dict):  # composed without the schema (e.g. a bare yaml): build the dataclasses here
-        method = METHODS[obj["method"]["name"]].schema(**obj["method"])
-        obj = Config(game=GameConfig(**obj["game"]), method=method, train=TrainConfig(**obj.get("train", {})),
-                     eval=EvalConfig(**obj.get("eval", {})), log=LogConfig(**obj.get("log", {})),
-                     **{k: v for k, v in obj.items() if k not in ("game", "method", "train", "eval", "log")})
+        obj = config_from_dict(obj)
     return obj
 
 
 def config_from_dict(data: dict) -> Config:
-    """Rebuild a :class:`Config` from ``dataclasses.asdict(config)`` (as stored in checkpoints)."""
-    sections = {"game": GameConfig, "train": TrainConfig, "eval": EvalConfig, "log": LogConfig}
-    kwargs = {k: v for k, v in data.items() if k not in (*sections, "method")}
-    kwargs.update({k: cls(**data[k]) for k, cls in sections.items() if k in data})
+    """Rebuild a :class:`Config` from ``dataclasses.asdict(config)`` (as stored in checkpoints) or a plain dict of
+    its sections; a key no schema has raises ``ValueError``."""
+    check_known_keys(data)
+    kwargs = {k: v for k, v in data.items() if k not in (*SECTIONS, "method")}
+    kwargs.update({k: cls(**data[k]) for k, cls in SECTIONS.items() if k in data})
     method = data["method"]
     return Config(method=METHODS[method["name"]].schema(**method), **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------- resuming
+# The settings a resumed run may change; every other one is part of what the learners learned.  train.episodes may
+# only grow; the learning-rate schedule keeps its length (train.schedule_episodes) so that a grown run continues as
+# the same run would have.
+RESUMABLE = ("train.episodes", "train.stop_after", "train.checkpoint_every", "train.progress", "train.chunk",
+             "train.compile", "eval.positions", "log.*", "device", "resume")
+
+
+def saved_config(payload: dict, path: str | os.PathLike) -> Config:
+    """The configuration a checkpoint's ``payload`` (of file ``path``) was written with; a configuration this
+    version cannot use raises :class:`~fuzzytorch.training.checkpoint.CheckpointError`."""
+    try:
+        return config_from_dict(payload["config"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise CheckpointError(path, f"holds a configuration this version cannot use ({error})") from None
+
+
+def _flat(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flat(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _resumable(key: str) -> bool:
+    return any(key == k or (k.endswith(".*") and key.startswith(k[:-1])) for k in RESUMABLE)
+
+
+def check_resumable(payload: dict, cfg: Config, path: str | os.PathLike) -> None:
+    """Refuse, naming the setting, a configuration that the checkpoint in ``payload`` cannot continue.
+
+    Allowed: the settings in :data:`RESUMABLE`, with ``train.episodes`` at least the checkpoint's and
+    ``train.stop_after`` beyond the episodes already played; the learning-rate schedule must keep its length.
+    """
+    if payload.get("kind") == "best":
+        raise CheckpointError(path, "is a best.pt (each learner's best controller, to look at); resume from the "
+                                    "run's last.pt")
+    saved_cfg = saved_config(payload, path)
+    saved, current = _flat(dataclasses.asdict(saved_cfg)), _flat(dataclasses.asdict(cfg))
+    changed = [k for k in sorted(saved.keys() | current.keys())
+               if not _resumable(k) and k != "train.schedule_episodes" and saved.get(k) != current.get(k)]
+    if changed:
+        differences = ", ".join(f"{k}={saved.get(k)!r} there, {current.get(k)!r} here" for k in changed)
+        raise CheckpointError(path, f"cannot resume a run with other settings: {differences}. A checkpoint "
+                                    f"continues its own run; only {', '.join(RESUMABLE)} may change")
+    if cfg.train.episodes < saved_cfg.train.episodes:
+        raise CheckpointError(path, f"train.episodes={cfg.train.episodes} is below the checkpoint's "
+                                    f"{saved_cfg.train.episodes}: a budget can grow on resume, not shrink")
+    length, saved_length = cfg.train.schedule_length, saved_cfg.train.schedule_length
+    if length != saved_length:
+        raise CheckpointError(path, f"train.schedule_episodes: the checkpoint's learning rates (eqs. (38)-(39)) "
+                                    f"decrease over {saved_length} episodes, this run's over {length}; pass "
+                                    f"train.schedule_episodes={saved_length} to grow the budget (train.py's "
+                                    "resume= does)")
+    done = completed_episodes(payload, path)
+    if cfg.train.stop_after is not None and cfg.train.stop_after <= done:
+        raise CheckpointError(path, f"train.stop_after={cfg.train.stop_after}, but the checkpoint has played "
+                                    f"{done} episodes already; give a later stop or none")
+
+
+def resume_config(checkpoint: str | os.PathLike, overrides: Mapping[str, Any] | None = None,
+                  payload: dict | None = None) -> Config:
+    """The configuration that continues the run of ``checkpoint``: its own, with ``overrides`` on top.
+
+    ``overrides`` maps dotted keys to values (``{"train.episodes": 2000}``); ``"game"`` and ``"method"`` map to a
+    config group's name, which must be the checkpoint's.  The checkpoint's pause (``train.stop_after``) is not
+    carried over, and its learning-rate schedule keeps its length when the budget grows
+    (``train.schedule_episodes``), so the resumed run is the run that a larger budget would have given.  Raises
+    :class:`~fuzzytorch.training.checkpoint.CheckpointError` for a bad file or a change :func:`check_resumable`
+    refuses.  ``payload``: the checkpoint's content when it was read already (it is read once).
+
+    Examples::
+
+        cfg = resume_config("outputs/2026-01-01/12-00-00/last.pt", {"train.episodes": 2000})
+        run(cfg, "outputs/2026-01-01/12-00-00")
+    """
+    from omegaconf import OmegaConf
+
+    if payload is None:
+        payload = read_checkpoint(checkpoint)
+    saved = saved_config(payload, checkpoint)
+    data = dataclasses.asdict(saved)
+    data["train"]["schedule_episodes"] = saved.train.schedule_length
+    data["train"]["stop_after"] = None
+    data["resume"] = str(checkpoint)
+    conf = OmegaConf.structured(Config)
+    conf.method = OmegaConf.structured(METHODS[data["method"]["name"]].schema)
+    conf = OmegaConf.merge(conf, data)
+    for key, value in (overrides or {}).items():
+        if key in ("game", "method"):
+            if value != data[key]["name"]:
+                raise CheckpointError(checkpoint, f"is a checkpoint of {key}={data[key]['name']}, not "
+                                                  f"{key}={value}; a checkpoint continues its own run")
+        elif key != "resume":
+            OmegaConf.update(conf, key, value, merge=False)
+    cfg = to_config(conf)
+    check_resumable(payload, cfg, checkpoint)
+    return cfg

@@ -71,7 +71,7 @@ def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtyp
     if cfg.method.name == "classical" or role not in cfg.game.learning_roles:
         return classical
     max_steer = game.pursuer_max_steer if role == "pursuer" else game.evader_max_steer
-    schedule = cfg.train.schedule_episodes or cfg.train.episodes  # "Max. Episodes" of eqs. (38)-(39)
+    schedule = cfg.train.schedule_length  # "Max. Episodes" of eqs. (38)-(39)
     extra = {"distance_range": cfg.game.distance_range} if role in cfg.game.distance_input else {}
     return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=max_steer,
                       episodes=schedule, dtype=dtype, device=cfg.device, stream=rng.role_stream(role), **extra)

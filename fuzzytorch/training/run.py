@@ -1,112 +1,133 @@
 """``run(cfg, out_dir)``: train, log to TensorBoard, checkpoint, evaluate and write ``results.json``.
 
-``train.py`` composes the Hydra config and calls :func:`run`; tests call it directly.  Before anything is built,
-:func:`run` reads and checks the checkpoint it resumes (:mod:`fuzzytorch.training.checkpoint`), the memory the
-learners need and the run directory (one run per directory); each refusal is a one-line :class:`RunRefused` (or
-:class:`~fuzzytorch.training.checkpoint.CheckpointError`).  ``results.json`` says how the run ended
-(:data:`STATUSES`).
+``train.py`` composes the Hydra config and calls :func:`run_command`; tests call :func:`run` directly.  Before
+anything is built, :func:`run` checks the checkpoint it resumes (read once), the memory the learners need
+(:mod:`~fuzzytorch.training.memory`) and the run directory (:mod:`~fuzzytorch.training.rundir`: one run per
+directory); each refusal is a one-line :class:`RunRefused` (or
+:class:`~fuzzytorch.training.checkpoint.CheckpointError`).  Every method takes this one path, a method with its own
+runner (Stable-Baselines3) too.  ``results.json`` (:mod:`~fuzzytorch.training.results`) says how the run ended.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 import json
 import logging
 import os
+import re
 import shlex
 import signal
-import sys
-import tempfile
-import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
-from fuzzytorch import paper
+from fuzzytorch._io import write_text
 from fuzzytorch.agents import METHODS
-from fuzzytorch.training.checkpoint import (
-    CheckpointError,
-    check_resumable,
-    checkpoint_payload,
-    load_training_state,
-    read_checkpoint,
-    resume_config,
-    save_checkpoint,
-)
-from fuzzytorch.training.config import Config, command_line_overrides, to_config
-from fuzzytorch.training.loop import AllLearnersDiverged, Trainer, TrainingInterrupted, estimate_memory
-from fuzzytorch.training.stats import format_times
+from fuzzytorch.training.checkpoint import CheckpointError, checkpoint_payload, read_checkpoint, save_checkpoint
+from fuzzytorch.training.config import Config, check_resumable, command_line_overrides, resume_config, to_config
+from fuzzytorch.training.loop import AllLearnersDiverged, Trainer, TrainingInterrupted
+from fuzzytorch.training.memory import available_memory, check_memory
+from fuzzytorch.training.progress import progress_reporter
+from fuzzytorch.training.restore import load_training_state
+from fuzzytorch.training.results import STATUSES, build_results, summary_table
+from fuzzytorch.training.rundir import LOCK_FILE, RUN_FILES, RunRefused, claim_run_directory
 from fuzzytorch.training.tensorboard import TensorBoardLogger
+
+__all__ = ["LOCK_FILE", "RUN_FILES", "STATUSES", "RunRefused", "build_results", "resume_command", "run",
+           "run_command", "summary_table"]
 
 log = logging.getLogger("fuzzytorch")
 
-# How a run ended, as results.json's "status" says: every learner played its episodes; stopped at episode ends
-# (train.stop_after, Ctrl-C, SIGTERM) and resumable; stopped mid-episode (a second Ctrl-C), resumable exactly but
-# not evaluated; every learner diverged.
-STATUSES = ("finished", "paused", "interrupted", "diverged")
-# What a run writes into its directory (Hydra's own .hydra/ and train.log are not the run's).
-RUN_FILES = ("results.json", "last.pt", "best.pt", "tensorboard")
-LOCK_FILE = ".fuzzytorch.lock"
 
-
-class RunRefused(ValueError):
-    """A run refused before anything was built (its directory holds another run, or is in use; its learners need
-    more memory than there is).  The message is one line that says why and what to do."""
-
-
-def run(cfg: Any, out_dir: str | os.PathLike) -> dict:
+def run(cfg: Any, out_dir: str | os.PathLike, payload: dict | None = None,
+        on_start: Callable[[Config, Path], None] | None = None) -> dict:
     """Train (unless ``method=classical``), evaluate and write everything into ``out_dir``.
 
     With ``cfg.resume`` the run continues that checkpoint (build its configuration with
-    :func:`~fuzzytorch.training.checkpoint.resume_config`); ``out_dir`` may be the checkpoint's own directory, so
-    that its TensorBoard curves go on in one piece.  Returns the content of ``results.json``; raises
+    :func:`~fuzzytorch.training.config.resume_config`); ``out_dir`` may be the checkpoint's own directory, so that
+    its TensorBoard curves go on in one piece.  ``payload``: the checkpoint's content, if it was read already.
+    ``on_start(cfg, out)`` is called once the directory is held and the run is built, before it trains (``train.py``
+    writes its record of the run there).  Returns the content of ``results.json``; raises
     :class:`~fuzzytorch.training.loop.AllLearnersDiverged` (after writing everything) when every learner diverged,
     and :class:`~fuzzytorch.training.loop.TrainingInterrupted` (after writing the checkpoint and results) on a
     second Ctrl-C.
     """
     cfg = to_config(cfg)
-    runner = METHODS[cfg.method.name].runner
-    if runner is not None:  # a method that trains outside the engine (Stable-Baselines3)
-        return runner(cfg, Path(out_dir))
-    payload = None
+    method = METHODS[cfg.method.name]
     if cfg.resume:
-        payload = read_checkpoint(cfg.resume, map_location=cfg.device)
+        payload = payload if payload is not None else read_checkpoint(cfg.resume, map_location=cfg.device)
         check_resumable(payload, cfg, cfg.resume)
-    check_memory(cfg)
+    check_memory(cfg, available_memory())
     out = Path(out_dir)
-    with claim_run_directory(out, cfg):
+    with claim_run_directory(out, cfg.resume):
+        if method.runner is not None:  # a method that trains outside the engine (Stable-Baselines3)
+            runner = _runner(method.runner, cfg)
+            if on_start is not None:
+                on_start(cfg, out)
+            results = runner(cfg, out)
+            _say_where(out)
+            return results
+        if cfg.method.name == "classical":  # nothing learns: nothing to compile, nor a line deciding it
+            cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, compile=False))
         torch.set_num_threads(1 if cfg.learners < 256 else max(1, torch.get_num_threads()))
         trainer = Trainer(cfg)
         if payload is not None:
             load_training_state(trainer, payload, cfg.resume)
+        if on_start is not None:
+            on_start(cfg, out)
+        if payload is not None:
             log.info("resumed from %s at episode %d of %d", cfg.resume, trainer.completed_episodes(),
                      cfg.train.episodes)
         return _train_and_report(trainer, out)
 
 
-def run_command(cfg: Any, out_dir: str | os.PathLike) -> int:
+def _runner(runner: Callable[[Config, Path], dict] | str, cfg: Config) -> Callable[[Config, Path], dict]:
+    """A method's runner: a function, or ``"module:function"`` imported now (its extra may not be installed)."""
+    if callable(runner):
+        return runner
+    module, _, name = runner.partition(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ModuleNotFoundError as error:
+        if error.name is None or not error.name.startswith("stable_baselines3"):
+            raise
+        raise ModuleNotFoundError(f"method={cfg.method.name} needs Stable-Baselines3: pip install -e \".[sb3]\"",
+                                  name=error.name) from error
+
+
+def run_command(cfg: Any, out_dir: str | os.PathLike,
+                on_start: Callable[[Config, Path], None] | None = None) -> int:
     """What ``train.py`` does with Hydra's composed ``cfg``: validate it (or, with ``resume=``, build the
     checkpoint's own configuration with this command line's settings on top), :func:`run` it, and turn every
     refusal into one log line.  Returns the exit code: 0 done (finished or paused), 1 every learner diverged,
-    2 refused before anything ran, 130 stopped at once."""
+    2 refused before anything ran (or a file could not be written), 130 stopped at once."""
+    payload = None
     try:  # a bad value or a bad checkpoint fails here, in one line that names it
-        config = resume_config(cfg.resume, command_line_overrides(cfg)) if cfg.resume else to_config(cfg)
+        if cfg.resume:
+            payload = read_checkpoint(cfg.resume)
+            config = resume_config(cfg.resume, command_line_overrides(cfg), payload=payload)
+        else:
+            config = to_config(cfg)
     except CheckpointError as error:
-        log.error("cannot resume: %s", error)
+        log.error("cannot resume: %s%s", error, _restart_hint(error))
         return 2
     except ValueError as error:
         log.error("invalid configuration: %s", error)
         return 2
     try:
-        run(config, out_dir)
+        run(config, out_dir, payload=payload, on_start=on_start)
     except CheckpointError as error:
         log.error("cannot resume: %s", error)
         return 2
     except RunRefused as error:
         log.error("refused: %s", error)
+        return 2
+    except OSError as error:  # a full disk, a planted link: the last checkpoint written stays whole
+        log.error("cannot write the run's files: %s%s", error, _last_checkpoint(out_dir))
         return 2
     except AllLearnersDiverged as error:  # checkpoints and results are written; say why, without a traceback
         log.error("%s", error)
@@ -114,9 +135,29 @@ def run_command(cfg: Any, out_dir: str | os.PathLike) -> int:
     except TrainingInterrupted:  # the checkpoint and results are written, the command to continue printed
         return 130
     except KeyboardInterrupt:
-        log.error("stopped at once; the last checkpoint written before is whole: %s", resume_command(out_dir))
+        if (Path(out_dir) / "last.pt").is_file():
+            log.error("stopped at once; %s is the last checkpoint, whole (written before the stop): continue with "
+                      "%s", Path(out_dir).resolve() / "last.pt", resume_command(out_dir))
+        else:
+            log.error("stopped at once, before the first checkpoint: nothing to resume; start the run again (its "
+                      "directory %s is free)", Path(out_dir).resolve())
         return 130
     return 0
+
+
+def _last_checkpoint(out_dir: str | os.PathLike) -> str:
+    last = Path(out_dir) / "last.pt"
+    return f"; {last} is whole (continue with {resume_command(out_dir)})" if last.is_file() else ""
+
+
+def _restart_hint(error: CheckpointError) -> str:
+    """For a resume whose checkpoint was never written (a run stopped before its first one): what to do."""
+    path = Path(error.path)
+    if error.problem != "no such file" or path.name != "last.pt" or not path.parent.is_dir():
+        return ""
+    return (f" (the run in {path.parent} stopped before its first checkpoint: there is nothing to resume; start it "
+            f"again there with its own settings and hydra.run.dir={hydra_value(str(path.parent.resolve()))}, "
+            f"which a run with no checkpoint leaves free)")
 
 
 def _train_and_report(trainer: Trainer, out: Path) -> dict:
@@ -124,7 +165,7 @@ def _train_and_report(trainer: Trainer, out: Path) -> dict:
     logger = TensorBoardLogger(out / "tensorboard", trainer)
     trainer.callbacks.append(logger)
     trainer.callbacks.append(_Checkpointer(out, cfg.train.checkpoint_every))
-    progress = _progress(cfg, trainer)
+    progress = progress_reporter(cfg, trainer)
     if progress is not None:
         trainer.callbacks.append(progress)
     error: AllLearnersDiverged | TrainingInterrupted | None = None
@@ -142,7 +183,7 @@ def _train_and_report(trainer: Trainer, out: Path) -> dict:
         save_checkpoint(out / "best.pt", checkpoint_payload(trainer, best=True))
     status = "interrupted" if isinstance(error, TrainingInterrupted) else trainer.status()
     results = build_results(trainer, status)
-    write_atomically(out / "results.json", json.dumps(results, indent=1))
+    write_text(out / "results.json", json.dumps(results, indent=1))
     if status != "interrupted":
         logger.finish(trainer, results)
     logger.close()
@@ -150,90 +191,37 @@ def _train_and_report(trainer: Trainer, out: Path) -> dict:
     if status in ("paused", "interrupted"):
         print(f"{status} after {results['completed_episodes']} of {cfg.train.episodes} episodes; continue this run "
               f"in its directory with:\n  {resume_command(out)}")
+    _say_where(out)
     if error is not None:
         raise error
     return results
 
 
-def write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a uniquely named temporary file: a reader never sees half of it."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as file:
-            file.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def _say_where(out: Path) -> None:
+    names = [n for n in RUN_FILES if (out / n).exists()]
+    print(f"files ({', '.join(names)}) in {out.resolve()}")
+
+
+_HYDRA_PLAIN = re.compile(r"[\w./:+@%~-]+")  # characters Hydra's override lexer takes unquoted
+
+
+def hydra_value(value: str) -> str:
+    """``value`` as Hydra's override lexer reads it back: plain, or single-quoted with its quotes escaped (a path
+    with spaces, ``(``, ``;`` or ``'``)."""
+    if _HYDRA_PLAIN.fullmatch(value):
+        return value
+    escaped = re.sub(r"(\\*)'", lambda m: m.group(1) * 2 + "\\'", value)
+    escaped = re.sub(r"(\\+)$", lambda m: m.group(1) * 2, escaped)
+    return f"'{escaped}'"
 
 
 def resume_command(out: str | os.PathLike) -> str:
-    """The ``train.py`` command that continues the run of directory ``out`` there (one TensorBoard curve)."""
+    """The ``train.py`` command that continues the run of directory ``out`` there (one TensorBoard curve), quoted
+    for the shell and for Hydra (a directory with spaces, ``(``, ``;`` or ``'`` in its name too)."""
     out = Path(out).resolve()
     checkpoint = out / "last.pt"
-    return f"python train.py {shlex.quote(f'resume={checkpoint}')} {shlex.quote(f'hydra.run.dir={out}')}"
-
-
-def check_memory(cfg: Config) -> None:
-    """Refuse a learner count whose memory estimate (:func:`~fuzzytorch.training.loop.estimate_memory`) exceeds
-    what the machine has available."""
-    need, have = estimate_memory(cfg), available_memory()
-    if have is not None and need > have:
-        gib = 2**30
-        raise RunRefused(f"learners={cfg.learners} with train.episodes={cfg.train.episodes} needs about "
-                         f"{need / gib:.1f} GiB ({need / cfg.learners / 1024:.0f} KiB per learner), more than the "
-                         f"{have / gib:.1f} GiB available here; use fewer learners per run (several runs with "
-                         f"seed=0, {cfg.learners // 2}, ... give the same learners)")
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation on this machine (``MemAvailable``), None where unknown."""
-    try:
-        with open("/proc/meminfo") as file:
-            for line in file:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-@contextmanager
-def claim_run_directory(out: Path, cfg: Config) -> Iterator[None]:
-    """Hold ``out`` for this run: refuse a directory another run is writing to (a lock, released when the process
-    ends, however it ends) or one that holds another run's files (:data:`RUN_FILES`); the run a checkpoint of
-    ``out`` resumes may continue there."""
-    out.mkdir(parents=True, exist_ok=True)
-    lock = (out / LOCK_FILE).open("a+")
-    try:
-        import fcntl
-    except ImportError:  # no POSIX locks (Windows): only the check for another run's files
-        fcntl = None
-    try:
-        if fcntl is not None:
-            try:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                lock.seek(0)
-                holder = lock.read().strip() or "another process"
-                raise RunRefused(f"{out} is in use by another run ({holder}); a run directory holds one run: "
-                                 "give this one its own (hydra.run.dir=...)") from None
-            lock.seek(0)
-            lock.truncate()
-            lock.write(f"pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}")
-            lock.flush()
-        own = cfg.resume is not None and Path(cfg.resume).resolve() == (out / "last.pt").resolve()
-        found = [name for name in RUN_FILES if (out / name).exists()]
-        if found and not own:
-            raise RunRefused(f"{out} already holds another run ({', '.join(found)}); a run directory holds one run: "
-                             f"give this one its own (hydra.run.dir=...), or continue that one with "
-                             f"resume={out / 'last.pt'}")
-        yield
-    finally:
-        lock.close()  # releases the lock
+    return (f"python train.py {shlex.quote('resume=' + hydra_value(str(checkpoint)))} "
+            f"{shlex.quote('hydra.run.dir=' + hydra_value(str(out)))}")
 
 
 class _Checkpointer:
@@ -243,83 +231,6 @@ class _Checkpointer:
     def __call__(self, trainer: Trainer, episode: int) -> None:
         if episode % self.every == 0:
             save_checkpoint(self.out / "last.pt", checkpoint_payload(trainer))
-
-
-def _window(trainer: Trainer, episode: int, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Captured (0/1) and capture times of the last ``size`` episodes up to ``episode``, over the learners still
-    training."""
-    alive = ~trainer.frozen.cpu().numpy()
-    stats = [trainer.episode_stats(i) for i in range(max(1, episode - size + 1), episode + 1)]
-    return (np.concatenate([s["captured"][alive] for s in stats]),
-            np.concatenate([s["capture_time"][alive] for s in stats]))
-
-
-class _ProgressBar:
-    """A tqdm bar (stderr is a terminal): capture rate and mean capture time over the last 50 episodes."""
-
-    def __init__(self, cfg: Config, trainer: Trainer) -> None:
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=cfg.train.episodes, initial=trainer.completed_episodes(), unit="episode",
-                        desc=f"{cfg.game.name} {cfg.method.name} ×{cfg.learners}")
-
-    def __call__(self, trainer: Trainer, episode: int) -> None:
-        captured, times = _window(trainer, episode, 50)
-        self.bar.set_postfix(capture_rate=f"{np.nanmean(captured):.2f}",
-                             capture_time=f"{np.nanmean(times):.1f}s" if np.isfinite(times).any() else "-",
-                             refresh=False)
-        self.bar.update(1)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-class _ProgressLog:
-    """Stderr not a terminal (nohup, a log file, SLURM, CI): instead of the bar, a log line every ``every``
-    episodes with the capture rate and median capture time over those episodes, steps per second of learning and
-    the time left."""
-
-    def __init__(self, trainer: Trainer, every: int) -> None:
-        self.every = every
-        self.first = trainer.completed_episodes()
-        self.target = trainer.cfg.train.stop_after or trainer.E
-        self.started = time.perf_counter()
-
-    def __call__(self, trainer: Trainer, episode: int) -> None:
-        if episode % self.every and episode != self.target:
-            return
-        captured, times = _window(trainer, episode, self.every)
-        times = times[np.isfinite(times)]
-        median = f"{np.median(times):.1f} s" if times.size else "-"
-        sps = trainer.total_steps() / trainer.learning_time if trainer.learning_time > 0 else 0.0
-        elapsed = time.perf_counter() - self.started
-        left = elapsed / max(episode - self.first, 1) * max(self.target - episode, 0)
-        log.info("episode %d/%d: capture rate %.2f, median capture time %s (last %d episodes, all learners); "
-                 "%.0f steps/s; %s left", episode, trainer.E, float(np.nanmean(captured)) if captured.size else 0.0,
-                 median, min(self.every, episode), sps, _duration(left))
-
-    def close(self) -> None:
-        pass
-
-
-def _duration(seconds: float) -> str:
-    seconds = round(seconds)
-    if seconds < 60:
-        return f"{seconds} s"
-    minutes, seconds = divmod(seconds, 60)
-    if minutes < 60:
-        return f"{minutes} min {seconds:02d} s"
-    hours, minutes = divmod(minutes, 60)
-    return f"{hours} h {minutes:02d} min"
-
-
-def _progress(cfg: Config, trainer: Trainer) -> _ProgressBar | _ProgressLog | None:
-    if not cfg.train.progress or not trainer.learning:
-        return None
-    if sys.stderr.isatty():
-        return _ProgressBar(cfg, trainer)
-    target = cfg.train.stop_after or cfg.train.episodes
-    return _ProgressLog(trainer, cfg.log.progress_every or max(1, target // 20))
 
 
 @contextmanager
@@ -351,88 +262,3 @@ def _graceful_interrupt(trainer: Trainer) -> Iterator[None]:
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
-
-
-def build_results(trainer: Trainer, status: str = "finished") -> dict:
-    """The content of ``results.json`` (schema in the README); an ``"interrupted"`` run is not evaluated."""
-    if status not in STATUSES:
-        raise ValueError(f"status must be one of {list(STATUSES)}, got {status!r}")
-    cfg = trainer.cfg
-    positions = [list(map(float, p)) for p in cfg.evaluation_positions()]
-    rows = []
-    frozen = trainer.frozen.cpu().numpy()
-
-    def add(pursuer: str, evader: str, controller: str, policies: dict) -> None:
-        times = trainer.evaluate(policies, positions) if policies or pursuer == "learned" else None
-        for s, start in enumerate(positions):
-            values = [None if frozen[k] else times[k][s] for k in range(trainer.L)]
-            rows.append({"evader_start": start, "pursuer": pursuer, "evader": evader, "controller": controller,
-                         "capture_time_s": values})
-
-    controllers = ("final", "best") if cfg.eval.every > 0 else ("final",)  # "best": from the periodic evaluation
-    for controller in controllers:
-        if not trainer.learning or status == "interrupted":
-            break
-        policies = {role: (trainer.agents[role].policy() if controller == "final" else
-                           trainer.agents[role].policy(trainer.best_actor[role])) for role in trainer.learning}
-        if "pursuer" in policies:
-            add("learned", "classical", controller, {"pursuer": policies["pursuer"]})
-        if "evader" in policies:
-            add("classical", "learned", controller, {"evader": policies["evader"]})
-        if len(policies) == 2:
-            add("learned", "learned", controller, policies)
-    classical = trainer.evaluate({}, positions) if status != "interrupted" else []
-    for s, start in enumerate(positions if classical else []):
-        rows.append({"evader_start": start, "pursuer": "classical", "evader": "classical", "controller": "final",
-                     "capture_time_s": [classical[0][s]]})
-    return {
-        "game": cfg.game.name,
-        "method": cfg.method.name,
-        "seed": cfg.seed,
-        "learners": cfg.learners,
-        "episodes": cfg.train.episodes,
-        "completed_episodes": trainer.completed_episodes() if trainer.learning else 0,
-        "status": status,
-        "learning_time_s": round(trainer.learning_time, 3),
-        "compile_time_s": round(trainer.compile_time, 3),
-        "steps": trainer.total_steps(),
-        "evaluation": rows,
-        "diverged": [d.as_dict() for d in trainer.divergences],
-    }
-
-
-def summary_table(results: dict, cfg: Config) -> str:
-    """One row per evaluation start: classical, this run (median [min–max] over learners), the paper's value for
-    this method where the paper has one; the title says how the run ended when it did not finish."""
-    rows = results["evaluation"]
-    starts = [tuple(r["evader_start"]) for r in rows if r["pursuer"] == r["evader"] == "classical"]
-    pairings = sorted({(r["pursuer"], r["evader"]) for r in rows} - {("classical", "classical")})
-    controllers = [c for c in ("final", "best")
-                   if any(r["controller"] == c and "learned" in (r["pursuer"], r["evader"]) for r in rows)]
-    header = ["evader start", "classical"]
-    for p, e in pairings:
-        header += [f"{p} P vs {e} E ({c})" for c in controllers]
-    reference = paper.CAPTURE_TIMES.get(cfg.game.case, {}).get(cfg.method.name)
-    if reference and cfg.method.name != "classical":
-        header.append(f"paper {cfg.method.name}")
-    else:
-        reference = None
-    lines = [" | ".join(header), " | ".join("---" for _ in header)] if rows else []
-    for start in starts:
-        def cell(p: str, e: str, c: str, start: tuple = start) -> str:
-            match = [r for r in rows if tuple(r["evader_start"]) == start and (r["pursuer"], r["evader"],
-                                                                                r["controller"]) == (p, e, c)]
-            return format_times(match[0]["capture_time_s"]) if match else "-"
-
-        line = [f"({start[0]:g}, {start[1]:g})", cell("classical", "classical", "final")]
-        for p, e in pairings:
-            line += [cell(p, e, c) for c in controllers]
-        if reference:
-            line.append(f"{reference[start]:.1f}" if start in reference else "-")
-        lines.append(" | ".join(line))
-    ended = "" if results["status"] == "finished" else (
-        f" — {results['status'].upper()} after {results['completed_episodes']} of {results['episodes']} episodes")
-    title = (f"{results['game']} / {results['method']}{ended}: capture time (s), median [min–max] over "
-             f"{results['learners']} learner(s); learning time {results['learning_time_s']:.1f} s, "
-             f"{results['steps']} steps")
-    return "\n".join(["", title, *lines, ""])

@@ -38,12 +38,14 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
+from fuzzytorch._io import write_text, write_with
 from fuzzytorch.agents.sb3 import check_sb3_run
 from fuzzytorch.games import capture_times, classical_policies
 from fuzzytorch.games.envs import GAME_PARAMETERS, PursuitEvasionEnv
+from fuzzytorch.training.checkpoint import checkpoint_payload, save_checkpoint
 from fuzzytorch.training.config import Config, to_config
 from fuzzytorch.training.loop import Trainer, selection_scores
-from fuzzytorch.training.run import build_results, checkpoint_payload, save_checkpoint, summary_table
+from fuzzytorch.training.results import build_results, summary_table
 from fuzzytorch.training.tensorboard import TensorBoardLogger
 
 log = logging.getLogger("fuzzytorch")
@@ -172,7 +174,7 @@ def run_sb3(cfg: Any, out_dir: str | Path) -> dict:
         trainer.eval_time += bookkeeping.eval_seconds
         trainer.steps[k] = model.num_timesteps
         trainer.agents[role].set_learner(k, policy_layers(model))  # the final controller
-        model.save(out / "sb3" / f"learner_{k}.zip")
+        write_with(out / "sb3" / f"learner_{k}.zip", model.save)
         log.info("%s learner %d (seed %d): %d episodes, %d steps, %.1f s", cfg.method.name, k, cfg.seed + k,
                  bookkeeping.episode - 1, model.num_timesteps, time.perf_counter() - start)
     trainer.episode.fill_(E + 1)
@@ -188,7 +190,7 @@ def run_sb3(cfg: Any, out_dir: str | Path) -> dict:
     save_checkpoint(out / "last.pt", checkpoint_payload(trainer))
     save_checkpoint(out / "best.pt", checkpoint_payload(trainer, best=True))
     results = build_results(trainer)
-    (out / "results.json").write_text(json.dumps(results, indent=1))
+    write_text(out / "results.json", json.dumps(results, indent=1))
     logger.finish(trainer, results)
     logger.close()
     print(summary_table(results, cfg))
