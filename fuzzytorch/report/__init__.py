@@ -15,25 +15,11 @@ The package, by concern: :mod:`~fuzzytorch.report.runs` reads the runs and their
 :mod:`~fuzzytorch.report.statistics` computes over learners, :mod:`~fuzzytorch.report.tables` and
 :mod:`~fuzzytorch.report.figures` draw, :mod:`~fuzzytorch.report.document` puts the report together.
 
-Definitions (also written at the end of the report):
-
-- **Median over learners** counts a game without capture as slower than any capture, so a cell reads "no capture"
-  when at least half the learners failed; the ``[min–max]`` range is over the learners that captured, and the
-  number of failures is given beside it.
-- **Median learner** (decision tables, membership functions, paths): the learners of a role are ranked by their
-  best controller against the classical opponent over the evaluation starts — for the pursuer, fewest games
-  without capture first, then the lowest mean capture time; for the evader the reverse — and the median learner
-  is the one at position ⌊(n − 1) / 2⌋ of that ranking (the lower median).  Diverged learners are left out.
-  Where both players learn (case 3), figures of a whole game use the pursuer's median learner.
-- **Within 5 % of classical**: a learned pursuer counts if its capture time is ≤ 1.05 × the classical one at every
-  evaluation start; a learned evader counts if the classical pursuer needs ≥ 0.95 × the classical time (or never
-  catches it) at every start.  Starts where the classical pair itself ends without capture impose no condition.
-- **Path distance** (case 3): for one car, the mean over the time steps t = 0, T, …, N·T of the Euclidean distance
-  between its position in the learned game and its position in the classical game from the same start, where N is
-  the length of the longer of the two games and a game that ended holds its final position.
+Definitions: :data:`fuzzytorch.report.definitions.DEFINITIONS` (also written at the end of the report).
 """
 
 from fuzzytorch.report.cli import main
+from fuzzytorch.report.definitions import DEFINITIONS
 from fuzzytorch.report.document import write_report
 from fuzzytorch.report.figures import figure_learning_curves, figure_memberships, figure_paths
 from fuzzytorch.report.runs import (
@@ -75,9 +61,9 @@ from fuzzytorch.report.tables import (
     table_within_classical,
 )
 
-__all__ = ["Checkpoints", "Curves", "LearnerRef", "RunSummary", "classical_times", "collect", "curve_bands",
-           "evaluation_seconds", "figure_learning_curves", "figure_memberships", "figure_paths", "fuzzy_actor",
-           "game_steps", "initial_actor", "learner_ranking", "learning_curves", "load_payload", "main",
+__all__ = ["DEFINITIONS", "Checkpoints", "Curves", "LearnerRef", "RunSummary", "classical_times", "collect",
+           "curve_bands", "evaluation_seconds", "figure_learning_curves", "figure_memberships", "figure_paths",
+           "fuzzy_actor", "game_steps", "initial_actor", "learner_ranking", "learning_curves", "load_payload", "main",
            "mean_path_distance", "median_learner", "method_label", "methods_in", "missing_pieces", "path_distances",
            "play", "pool_curves", "pooled", "select", "share_within_classical", "smooth_records",
            "table_capture_times", "table_case3_capture_times", "table_decision", "table_learning_time",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,6 +19,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.sweep_dir.is_dir():
         parser.error(f"not a directory: {args.sweep_dir}")
-    print(write_report(args.sweep_dir, args.out))
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        print(f"python -m fuzzytorch.report: --out {args.out} is not a directory", file=sys.stderr)
+        return 2
+    try:
+        print(write_report(args.sweep_dir, args.out))
+    except OSError as error:  # a link planted in the report folder, a full disk, a parent that is a file
+        print(f"python -m fuzzytorch.report: cannot write the report: {error}", file=sys.stderr)
+        return 2
     return 0
 

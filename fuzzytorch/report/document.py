@@ -7,6 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from fuzzytorch import paper
+from fuzzytorch._io import refuse_symlink, safe_name, write_text
+from fuzzytorch.report.definitions import DEFINITIONS
 from fuzzytorch.report.evader import is_evader_experiment, section_evader
 from fuzzytorch.report.figures import (
     figure_learning_curves,
@@ -23,6 +25,7 @@ from fuzzytorch.report.runs import (
     collect,
     fuzzy_actor,
     initial_actor,
+    load_payload,
     method_label,
     methods_in,
     missing_pieces,
@@ -187,7 +190,7 @@ class _Report:
                                                                                else ""))
             title = f"Case {case}, {method_label(method)}, {role}, learner {ref.index}"
             path = figure_memberships(actor, initial_actor(shown, role), ref.index, title,
-                                      self.out / f"mfs_case{case}_{method}_{role}.png",
+                                      self.out / f"mfs_case{case}_{safe_name(method)}_{role}.png",
                                       final=fuzzy_actor(final, role) if final is not None and shown is best else None)
             parts.append(self._image(path, caption))
         if not found:
@@ -226,7 +229,7 @@ class _Report:
                 caption += "" if kind == "best" else "; final controllers (the run kept no best ones)"
                 title = f"Case {case}, {method_label(method)}, learner {ref.index}: learned (solid), classical (dotted)"
                 path = figure_paths(learned, c_paths, steps, c_steps, starts, title,
-                                    self.out / f"paths_case{case}_{method}.png")
+                                    self.out / f"paths_case{case}_{safe_name(method)}.png")
                 parts.append(self._image(path, caption))
         if not found:
             parts.append("_No learned controllers with checkpoints in this sweep._")
@@ -334,12 +337,7 @@ class _Report:
 
 
 def _definitions() -> str:
-    import fuzzytorch.report
-
-    doc = fuzzytorch.report.__doc__ or ""
-    start = doc.index("Definitions")
-    body = doc[start:].split("\n", 1)[1].strip()
-    return "## Definitions\n\n" + re.sub(r"``([^`]+)``", r"`\1`", body)
+    return "## Definitions\n\n" + re.sub(r"``([^`]+)``", r"`\1`", DEFINITIONS)
 
 
 def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Path:
@@ -350,8 +348,14 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Pa
     sweep = Path(sweep_dir)
     out = Path(out_dir) if out_dir is not None else sweep / "report"
     out.mkdir(parents=True, exist_ok=True)
+    path = out / "report.md"
+    refuse_symlink(path)  # before any work: a planted link is refused, never written through
     problems: list[str] = []
     found = [r for r in collect(sweep, problems) if out.resolve() not in r.path.resolve().parents]
+    for r in found:  # every unreadable checkpoint is named, not only those a figure needed
+        for kind in ("last", "best"):
+            if r.checkpoint(kind) is not None:
+                load_payload(r.checkpoint(kind), problems)
     runs = [r for r in found if r.finished]  # a paused, interrupted or diverged run is listed, never pooled
     experiments = [r for r in runs if is_evader_experiment(r)]  # their own section, never pooled with case 3
     runs = [r for r in runs if not is_evader_experiment(r)]
@@ -374,6 +378,5 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> Pa
                     report.section_paths(), report.section_case3(), report.section_learning_curves(),
                     report.section_learning_speed(), section_evader(experiments, out, report.checkpoints),
                     report.section_problems(), _definitions()]
-    path = out / "report.md"
-    path.write_text("\n\n".join(s for s in sections if s) + "\n")
+    write_text(path, "\n\n".join(s for s in sections if s) + "\n")
     return path

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fuzzytorch.games import ClassicalEvader, capture_times, classical_policies
+from fuzzytorch.report.figures import save_figure
 from fuzzytorch.report.runs import Checkpoints, RunSummary, Start, load_payload, start_label
 from fuzzytorch.report.statistics import play
 from fuzzytorch.report.tables import markdown_table
@@ -175,7 +176,7 @@ def figure_turns(g: EvaderGames, start: int, path: Path) -> Path:
         ax.legend(fontsize="x-small")
     fig.suptitle(f"{g.run.method}, {_setting(g)}: from {start_label(g.starts[start])}", fontsize="medium")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
     return path
 
 

@@ -10,9 +10,15 @@ from typing import Any
 import numpy as np
 import torch
 
+from fuzzytorch._io import write_with
 from fuzzytorch.nn import TSK
 from fuzzytorch.report.runs import Start, method_label, start_label
 from fuzzytorch.report.statistics import Curves, curve_bands
+
+
+def save_figure(fig: Any, path: Path) -> None:
+    """Write ``fig`` as a PNG to ``path`` safely (a temporary file renamed over it; never through a link)."""
+    write_with(path, lambda file: fig.savefig(file, format="png", dpi=100))
 
 
 def _figure(nrows: int, ncols: int, width: float, height: float) -> tuple[Any, np.ndarray]:
@@ -44,7 +50,7 @@ def figure_memberships(trained: TSK, initial: TSK | None, learner: int, title: s
         ax.legend(fontsize="x-small", ncol=len(layers), loc="upper center")
     fig.suptitle(title, fontsize="medium")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
     return path
 
 
@@ -81,7 +87,7 @@ def figure_paths(learned: Any, classical: Any, learned_steps: np.ndarray, classi
     axes.flat[0].legend(fontsize="x-small")
     fig.suptitle(title, fontsize="medium")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
     return path
 
 
@@ -107,7 +113,7 @@ def figure_learning_curves(curves: dict[str, Curves], title: str, path: Path) ->
         ax.legend(fontsize="x-small")
     fig.suptitle(title, fontsize="medium")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
     return path
 
 
@@ -128,5 +134,5 @@ def figure_learning_speed(speeds: dict[str, Any], title: str, path: Path) -> Pat
         ax.legend(fontsize="x-small")
     fig.suptitle(title, fontsize="medium")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
     return path

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
+import math
 import re
 import warnings
 from collections.abc import Sequence
@@ -14,6 +15,8 @@ from typing import Any
 
 from fuzzytorch.nn import TSK
 from fuzzytorch.training.checkpoint import CheckpointError, read_checkpoint
+from fuzzytorch.training.config import MAX_LEARNERS
+from fuzzytorch.training.results import STATUSES
 
 log = logging.getLogger("fuzzytorch")
 
@@ -48,6 +51,8 @@ PAIRING_LABELS = {("learned", "classical"): "learned P vs classical E", ("classi
 
 
 CONTROLLERS = ("final", "best")
+
+
 
 
 def method_label(method: str) -> str:
@@ -133,15 +138,19 @@ def _start(row: dict) -> Start:
     return float(x), float(y)
 
 
-def load_payload(path: Path) -> dict | None:
+def load_payload(path: Path, problems: list[str] | None = None) -> dict | None:
     """A checkpoint's content (config, trainer state), read safely (:func:`~fuzzytorch.training.read_checkpoint`)
-    once per file version; None if it is missing or not a checkpoint (logged: the caller says what is missing)."""
+    once per file version; None if it is missing or not a checkpoint (logged, and added to ``problems`` if given:
+    the caller says what is missing)."""
     try:
         return _load_payload(str(path), path.stat().st_mtime_ns)
     except OSError as error:
-        log.warning("%s: unreadable checkpoint (%s)", path, error)
+        message = f"{path}: unreadable checkpoint ({error})"
     except CheckpointError as error:
-        log.warning("%s", error)
+        message = str(error)
+    log.warning("%s", message)
+    if problems is not None:
+        problems.append(message)
     return None
 
 
@@ -164,25 +173,81 @@ def _case_from(game: str, run_dir: Path) -> int | None:
 def collect(sweep_dir: str | Path, problems: list[str] | None = None) -> list[RunSummary]:
     """Every run under ``sweep_dir`` (each directory holding a ``results.json``), sorted by path.
 
-    Unreadable results are skipped and described in ``problems`` (if given).
+    A results file that cannot be read, or whose values are not what a run writes (:func:`parse_results`), is
+    skipped and described in ``problems`` (if given); the other runs are returned.
     """
     runs = []
     for path in sorted(Path(sweep_dir).rglob("results.json")):
         try:
-            data = json.loads(path.read_text())
-            runs.append(RunSummary(
-                path=path.parent, game=str(data["game"]), case=_case_from(str(data["game"]), path.parent),
-                method=str(data["method"]), seed=int(data["seed"]), learners=int(data["learners"]),
-                episodes=int(data["episodes"]), learning_time_s=float(data["learning_time_s"]),
-                steps=int(data["steps"]), evaluation=list(data["evaluation"]), diverged=list(data.get("diverged", [])),
-                status=data.get("status"), completed_episodes=data.get("completed_episodes"),
-            ))
+            runs.append(parse_results(json.loads(path.read_text()), path.parent))
         except (OSError, ValueError, KeyError, TypeError) as error:
             message = f"{path}: unreadable results ({type(error).__name__}: {error})"
             log.warning(message)
             if problems is not None:
                 problems.append(message)
     return runs
+
+
+_UNSET = object()
+
+
+def parse_results(data: Any, run_dir: Path) -> RunSummary:
+    """The :class:`RunSummary` of a ``results.json``'s content; a value no run writes (a string for a number, a
+    count out of range, a capture time that is not a number of seconds, a row of the wrong length) raises
+    ``ValueError`` naming the key."""
+    if not isinstance(data, dict):
+        raise ValueError(f"not a JSON object ({type(data).__name__})")
+
+    def integer(key: str, low: int, high: int | None = None, value: Any = _UNSET) -> int:
+        value = data[key] if value is _UNSET else value
+        if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
+            raise ValueError(f"{key} must be an integer in [{low}, {high if high is not None else 'inf'}], "
+                             f"got {value!r}")
+        return value
+
+    def seconds(key: str, value: Any) -> float | None:
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{key} must be a finite number of seconds >= 0 (or null), got {value!r}")
+        return float(value)
+
+    learners = integer("learners", 1, MAX_LEARNERS)
+    status = data.get("status")
+    if status not in (None, *STATUSES):
+        raise ValueError(f"status must be one of {list(STATUSES)}, got {status!r}")
+    completed = data.get("completed_episodes")
+    if not isinstance(data["evaluation"], list) or not isinstance(data.get("diverged", []), list):
+        raise ValueError("evaluation and diverged must be lists")
+    for row in data["evaluation"]:
+        if not isinstance(row, dict):
+            raise ValueError(f"an evaluation row must be an object, got {row!r}")
+        start = row["evader_start"]
+        if (not isinstance(start, list) or len(start) != 2
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                           for c in start)):
+            raise ValueError(f"evaluation.evader_start must be [x, y] in metres, got {start!r}")
+        pairing = (row["pursuer"], row["evader"])
+        if not set(pairing) <= {"learned", "classical"} or row["controller"] not in CONTROLLERS:
+            raise ValueError(f"evaluation row of an unknown pairing or controller: {pairing}, {row['controller']!r}")
+        times = row["capture_time_s"]
+        if not isinstance(times, list) or len(times) != (1 if pairing == CLASSICAL else learners):
+            raise ValueError(f"evaluation.capture_time_s must hold one value per learner ({learners}), got "
+                             f"{times!r}"[:200])
+        for value in times:
+            seconds("evaluation.capture_time_s", value)
+    for entry in data.get("diverged", []):
+        if not isinstance(entry, dict):
+            raise ValueError(f"a diverged entry must be an object, got {entry!r}")
+        integer("diverged.learner", 0, learners - 1, entry["learner"])
+    game = str(data["game"])
+    return RunSummary(
+        path=run_dir, game=game, case=_case_from(game, run_dir), method=str(data["method"]),
+        seed=integer("seed", 0), learners=learners, episodes=integer("episodes", 0),
+        learning_time_s=seconds("learning_time_s", data["learning_time_s"]) or 0.0, steps=integer("steps", 0),
+        evaluation=list(data["evaluation"]), diverged=list(data.get("diverged", [])), status=status,
+        completed_episodes=None if completed is None else integer("completed_episodes", 0, value=completed),
+    )
 
 
 def select(runs: Sequence[RunSummary], case: int | None = None, method: str | None = None) -> list[RunSummary]:
