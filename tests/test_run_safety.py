@@ -257,3 +257,12 @@ def test_classical_decides_nothing_about_compiling(tmp_path, caplog):
     caplog.set_level(logging.INFO, logger="fuzzytorch")
     run(compose(["method=classical"]), tmp_path / "run")
     assert "compil" not in caplog.text
+
+
+def test_the_robust_preset_says_at_composition_which_budget_it_was_validated_for(caplog):
+    caplog.set_level(logging.WARNING, logger="fuzzytorch")
+    to_config(compose(["method=qlfis_robust"]))
+    assert not caplog.records
+    to_config(compose(["method=qlfis_robust", "train.episodes=200"]))
+    assert "method=qlfis_robust was validated at train.episodes=1000" in caplog.text
+    assert "at 200 episodes 16 of 32 learners of case 1 were within 5 %" in caplog.text

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from fuzzytorch.nn import TSK
+from fuzzytorch.training.bounds import MAX_LEARNERS
 from fuzzytorch.training.checkpoint import CheckpointError, read_checkpoint
-from fuzzytorch.training.config import MAX_LEARNERS
 from fuzzytorch.training.results import STATUSES
 
 log = logging.getLogger("fuzzytorch")

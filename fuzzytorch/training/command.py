@@ -109,8 +109,13 @@ def check_command_line(argv: list[str], config_dir: Path) -> tuple[str | None, s
                 cfg = compose("config", overrides=job, return_hydra_config=True)
             with open_dict(cfg):
                 hydra = cfg.pop("hydra")
-            if cfg.resume is None:
-                to_config(cfg)  # a resumed run is checked against its checkpoint, read once, in the job
+            if cfg.resume is None:  # a resumed run is checked against its checkpoint, read once, in the job
+                quiet = logging.getLogger("fuzzytorch")
+                quiet.disabled = True  # its warnings come once, from the job
+                try:
+                    to_config(cfg)
+                finally:
+                    quiet.disabled = False
             resume = cfg.resume
         except (HydraException, OmegaConfBaseException) as error:
             return explain(error, config_dir), None

@@ -4,13 +4,14 @@ The one owner of a run's configuration: composition (:func:`to_config`), the reb
 (:func:`config_from_dict`), the resume merge (:func:`resume_config`, :func:`check_resumable`) and the resolved
 defaults (:attr:`TrainConfig.schedule_length`).  Every section is a dataclass whose ``__post_init__`` checks ranges
 and raises ``ValueError("<key> must be in <range>, got <value>")``; ``OmegaConf.to_object`` runs them right after
-composition, before anything is built, and :data:`BOUNDS` adds the physical and numerical limits of a run.  An
-unknown key (``+train.epsiodes=5``) is refused, naming the nearest known one.
+composition, before anything is built, and :data:`~fuzzytorch.training.bounds.BOUNDS` adds the physical and
+numerical limits of a run.  An unknown key (``+train.epsiodes=5``) is refused, naming the nearest known one.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import os
 from collections.abc import Mapping
@@ -23,6 +24,7 @@ from fuzzytorch import paper
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
+from fuzzytorch.training.bounds import BOUNDS, MAX_EXTENT, MAX_LEARNERS, VALIDATED_BUDGETS
 from fuzzytorch.training.checkpoint import CheckpointError, completed_episodes, read_checkpoint
 
 
@@ -170,42 +172,6 @@ class LogConfig:
         self.learners = list(self.learners)
 
 
-MAX_LEARNERS = 1 << 20
-MAX_EXTENT = 1e4  # metres: the farthest start (training or evaluation) from the origin
-MAX_LEARNING_RATE = 1e6  # already every learner diverges, visibly; far beyond, the updates overflow to inf or NaN
-_LEARNING_RATE = ("beyond, a TD step overflows the float range and the learners learn nothing instead of diverging "
-                  "visibly; a sane one is at most 1")
-# Physical and numerical bounds of a run's settings beyond each section's own ranges, checked at composition:
-# key -> (low, high, low end open, why).  Past them a float overflows (speed × time step, the distances), or the
-# game or the learner means nothing (every action clipped, a step across the whole field); a method without the key
-# is not concerned.
-BOUNDS: dict[str, tuple[float, float, bool, str]] = {
-    "game.time_step": (0.0, 1.0, True, "seconds per step; beyond 1 s the cars jump past the capture radius and "
-                                       "the sampled dynamics of §6.1 (T = 0.1 s) mean nothing"),
-    "game.pursuer_speed": (0.0, 1e3, True, "m/s; faster, a car crosses the whole field in one step"),
-    "game.evader_speed": (0.0, 1e3, True, "m/s; faster, a car crosses the whole field in one step"),
-    "game.pursuer_wheelbase": (0.0, 1e3, True, "metres"),
-    "game.evader_wheelbase": (0.0, 1e3, True, "metres"),
-    "game.capture_radius": (0.0, 1e3, True, "metres"),
-    "game.max_steps": (1, 1e6, False, "steps per episode; the records hold one value per step"),
-    "game.distance_range": (0.0, 2 * MAX_EXTENT, True, "metres, within the farthest start"),
-    "train.start_extent": (0.0, MAX_EXTENT, True, "metres: the training starts' square; farther, the distances "
-                                                  "lose the precision the sets need"),
-    "method.exploration_std": (0.0, math.pi, True, "radians of steering noise; beyond π nearly every exploring "
-                                                   "action is clipped to ±u_max and exploration stops meaning "
-                                                   "anything"),
-    "method.critic_lr_start": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
-    "method.critic_lr_end": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
-    "method.actor_lr_start": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
-    "method.actor_lr_end": (0.0, MAX_LEARNING_RATE, False, _LEARNING_RATE),
-    "method.learning_rate": (0.0, 1.0, True, "Adam's step size"),
-    "method.delta_range": (0.0, 2 * math.pi, True, "radians: δ lies in [-π, π)"),
-    "method.delta_dot_range": (0.0, 1e3, True, "rad/s"),
-    "method.initial_consequents": (-1e3, 1e3, False, "radians of steering; the game clips at ±u_max"),
-    "method.initial_q": (-1e6, 1e6, False, "a return; the rewards lie in [-1, 1]"),
-}
-
-
 @dataclass
 class Config:
     """The whole run: ``python train.py game=case2 method=qlfis learners=32 seed=0``."""
@@ -246,6 +212,11 @@ class Config:
         self._check_finite()
         self._check_bounds()
         self._check_starts()
+        validated = VALIDATED_BUDGETS.get(self.method.name)
+        if validated is not None and self.train.schedule_length < validated[0]:
+            logging.getLogger("fuzzytorch").warning(
+                "method=%s was validated at train.episodes=%d (%s), not at %d: %s", self.method.name, validated[0],
+                validated[1], self.train.schedule_length, validated[2])
 
     def _check_finite(self) -> None:
         """Every float setting of every section is finite (keys without a range too, e.g. ``initial_consequents``)."""
@@ -257,7 +228,7 @@ class Config:
                     raise ValueError(f"{section}.{f.name} must be a finite number, got {value!r}")
 
     def _check_bounds(self) -> None:
-        """:data:`BOUNDS`: the physical and numerical limits of a run, each with its reason."""
+        """:data:`~fuzzytorch.training.bounds.BOUNDS`: the physical and numerical limits of a run, with reasons."""
         for key, (low, high, low_open, why) in BOUNDS.items():
             section, name = key.split(".")
             value = getattr(getattr(self, section), name, None)
