@@ -57,7 +57,8 @@ def write_with(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> N
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX)
     try:
         with os.fdopen(fd, "wb") as file:
-            os.fchmod(fd, FILE_MODE)
+            if hasattr(os, "fchmod"):  # POSIX
+                os.fchmod(fd, FILE_MODE)
             write(file)
             file.flush()
             os.fsync(file.fileno())
@@ -110,6 +111,8 @@ def safe_name(text: object, max_length: int = 64) -> str:
 
         >>> safe_name("x/../../PWNED")
         'x_.._.._PWNED'
+        >>> safe_name("..")
+        '_'
     """
     slug = re.sub(r"[^A-Za-z0-9_.-]", "_", str(text))[:max_length].lstrip(".")
     return slug or "_"
