@@ -53,3 +53,21 @@ def check_input(x: Tensor, learners: int | None, in_features: int, layer: str) -
             f"{layer} holds learners={learners} systems and expects inputs of shape (learners, *, {in_features}), "
             f"or (1, *, {in_features}) for inputs shared by every learner (x.unsqueeze(0)), got {tuple(x.shape)}"
         )
+
+
+def check_input_values(x: Tensor, layer: str, dtype: torch.dtype) -> Tensor:
+    """``x`` checked for an eager layer entry point: bool and complex inputs are refused, integers cast to the
+    layer's ``dtype``, and non-finite values (nan, ±inf) refused with a ``ValueError``.
+
+    The finiteness check reads a value back to the host, so it is skipped while ``torch.compile`` traces; the
+    functional core (:mod:`fuzzytorch.nn.functional`) never checks values and expects finite inputs.
+    """
+    if x.dtype == torch.bool or x.is_complex():
+        raise ValueError(f"{layer} takes real-valued inputs, got a {x.dtype} tensor; cast it, e.g. x.to({dtype})")
+    if not x.is_floating_point():
+        x = x.to(dtype)
+    if not torch.compiler.is_compiling() and not bool(torch.isfinite(x).all()):
+        bad = x[~torch.isfinite(x)].unique().tolist()
+        raise ValueError(f"{layer} inputs x must be finite, got {bad} (at {int((~torch.isfinite(x)).sum())} "
+                         f"positions); a missing value has no membership: impute or drop it first")
+    return x

@@ -3,12 +3,26 @@
 Every layer of :mod:`fuzzytorch.nn` runs these functions, the training engine compiles them inside agents, and
 ``torch.func`` and tests call them directly; nowhere else is a TSK computed.
 
-- :func:`gaussian_log_memberships`: eq. (10) in the log domain.
-- :func:`grid_log_firing`: the product t-norm of eq. (11) over a grid rule base, as a sum of logs.
-- :func:`tsk`: the crisp output of a zero- or first-order TSK, eqs. (12)–(14) (differentiable: its backward is
-  the closed form).
+- :func:`gaussian_log_memberships`: eq. (10) in the log domain; :func:`triangular_log_memberships`,
+  :func:`trapezoidal_log_memberships`, :func:`bell_log_memberships`, :func:`sigmoid_log_memberships`,
+  :func:`two_sided_gaussian_log_memberships`: the other shapes, each finite for every finite input.
+- :func:`grid_log_firing`: the product t-norm of eq. (11) over a grid rule base, as a sum of logs;
+  :func:`per_rule_log_firing`: the same over a rule base where each rule has its own set on every input.
+- :func:`log_firing`: product, HTSK or LogTSK firing from those sums; :func:`normalized_firing`: the softmax of
+  eq. (12), with an optional rule mask; :func:`tsk_from_firing`: eqs. (13)–(14) from normalised firing strengths.
+- :func:`tsk`: the crisp output of a zero- or first-order TSK with Gaussian sets on a grid and the product,
+  eqs. (10)–(14) (differentiable: its backward is the closed form).
 - :func:`tsk_output_and_gradients`: the output and ``∂y/∂φ`` of every parameter in one pass, eqs. (25), (28),
   (29), for learners that update a system every tick.
+
+Closed-form gradients exist for the paper's model (Gaussian sets, a grid with the same ``M`` on every input, the
+product): :func:`tsk` and :func:`tsk_output_and_gradients`.  Every other combination is differentiated by autograd
+through the functions above.
+
+Inputs.  These functions check shapes, never values (a value check is a host sync that a compiled engine cannot
+afford): they expect finite inputs within ``1 / sqrt(eps)`` widths of the sets, where every log-membership is
+exact.  :class:`~fuzzytorch.nn.TSK`'s ``forward`` refuses non-finite inputs and saturates huge ones before calling
+them.
 
 Shapes.  ``x`` is ``(*B, N)``; ``centers`` and ``sigmas`` ``(*P, N, M)``; ``consequents`` ``(*P, R, O)`` for a
 zero-order system or ``(*P, R, O, N + 1)`` (coefficients, bias last) for first order, with ``R = M ** N`` rules
@@ -24,6 +38,7 @@ changes nothing but the strides.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
@@ -36,15 +51,137 @@ def gaussian_log_memberships(x: Tensor, centers: Tensor, sigmas: Tensor) -> Tens
     The width is ``s = |sigma| + eps`` (``eps`` from ``torch.finfo``): positive whatever an optimizer does to
     ``sigma``, with the paper's gradient (28) for ``sigma > 0``.
     """
-    return _sets_last(_antecedent(*_aligned((x, 1), (centers, 2), (sigmas, 2)))[0])
+    z = _standardized(x.unsqueeze(-1), centers, sigmas)[0]
+    return -z * z
 
 
-def grid_log_firing(log_memberships: Tensor) -> Tensor:
-    """Log firing strengths ``Σ_i log μ_i(x_i)`` of all ``M ** N`` rules of a grid, ``(*B, R)``, eq. (11).
+def triangular_log_memberships(x: Tensor, centers: Tensor, left_widths: Tensor, right_widths: Tensor) -> Tensor:
+    """Log-memberships ``(*B, N, M)`` of triangles: 1 at the centre ``c``, 0 at ``c - l`` and ``c + r``.
 
-    Rule ``r`` uses set ``r // M**(N-1-i) % M`` on input ``i`` (first input slowest).
+    ``μ = max(0, min(1 + (x - c) / l, 1 - (x - c) / r))`` with ``l = |left_widths| + eps``, ``r = |right_widths| +
+    eps``; its log is :func:`compact_log`'s, finite everywhere (outside the support: a Gaussian tail in the distance).
     """
-    return _grid(log_memberships.movedim(-2, 0).movedim(-1, 1)).movedim(0, -1)
+    u = x.unsqueeze(-1) - centers
+    return compact_log(torch.minimum(1 + u / positive(left_widths), 1 - u / positive(right_widths)))
+
+
+def trapezoidal_log_memberships(x: Tensor, centers: Tensor, plateaus: Tensor, left_widths: Tensor,
+                                right_widths: Tensor) -> Tensor:
+    """Log-memberships ``(*B, N, M)`` of trapezoids: 1 on ``[c - p, c + p]`` (``p = |plateaus|``), falling linearly
+    to 0 over ``l = |left_widths| + eps`` on the left and ``r = |right_widths| + eps`` on the right.
+
+    ``μ = max(0, min(1, 1 + (x - c + p) / l, 1 - (x - c - p) / r))``, its log as :func:`compact_log`'s.
+    """
+    u, p = x.unsqueeze(-1) - centers, plateaus.abs()
+    ramps = torch.minimum(1 + (u + p) / positive(left_widths), 1 - (u - p) / positive(right_widths))
+    return compact_log(ramps.clamp(max=1.0))
+
+
+def bell_log_memberships(x: Tensor, centers: Tensor, sigmas: Tensor, slopes: Tensor) -> Tensor:
+    """Log-memberships ``(*B, N, M)`` of generalised bells ``μ = 1 / (1 + |(x - c) / a|^(2b))``.
+
+    ``a = |sigmas| + eps`` (``μ = 1/2`` at ``|x - c| = a``), ``b = |slopes| + eps``.  Computed as
+    ``-softplus(2b log(|z| + tiny))``: no overflow of ``|z|^(2b)`` far out, and a finite gradient at the centre.
+    """
+    z = (x.unsqueeze(-1) - centers) / positive(sigmas)
+    return -torch.nn.functional.softplus(2 * positive(slopes) * torch.log(z.abs() + torch.finfo(z.dtype).tiny))
+
+
+def sigmoid_log_memberships(x: Tensor, centers: Tensor, slopes: Tensor) -> Tensor:
+    """Log-memberships ``(*B, N, M)`` of sigmoids ``μ = 1 / (1 + exp(-a (x - c)))`` (``a = slopes``: its sign is the
+    direction, ``a > 0`` rising), as ``logsigmoid``: finite for every finite input."""
+    return torch.nn.functional.logsigmoid(slopes * (x.unsqueeze(-1) - centers))
+
+
+def two_sided_gaussian_log_memberships(x: Tensor, centers: Tensor, plateaus: Tensor, left_widths: Tensor,
+                                       right_widths: Tensor) -> Tensor:
+    """Log-memberships ``(*B, N, M)`` of two-sided Gaussians: 1 on ``[c - p, c + p]`` (``p = |plateaus|``), a
+    Gaussian shoulder of width ``l = |left_widths| + eps`` below and ``r = |right_widths| + eps`` above:
+    ``log μ = -(relu(c - p - x) / l)² - (relu(x - c - p) / r)²``."""
+    u, p = x.unsqueeze(-1) - centers, plateaus.abs()
+    below, above = torch.relu(-u - p) / positive(left_widths), torch.relu(u - p) / positive(right_widths)
+    return -below * below - above * above
+
+
+def positive(width: Tensor) -> Tensor:
+    """``|width| + eps`` (``eps`` from ``torch.finfo``): a length that stays positive whatever an optimizer does,
+    with the gradient of ``width`` itself where it is positive (the Gaussian widths' rule, eq. (28))."""
+    return width.abs() + torch.finfo(width.dtype).eps
+
+
+def compact_log(t: Tensor) -> Tensor:
+    """``log max(t, tiny) - min(t, 0)²``: the log-membership of a set whose membership is ``max(t, 0)``.
+
+    Inside the support (``t >= tiny``) it is ``log t`` exactly.  Outside (``t < 0``) the membership is 0 and its
+    log ``-inf``: a point that no rule covers would give a softmax of all ``-inf`` (0/0).  There the function
+    continues as ``log(tiny) - t²``, ``-t`` being the distance to the support in units of the set's slope width: a
+    Gaussian tail beyond the support, finite, continuous, decreasing away from the set, so that far from every set
+    the nearest one dominates, as it does with Gaussian sets.  (``tiny``: ``torch.finfo(dtype).tiny``.)
+    """
+    outside = t.clamp(max=0.0)
+    return torch.log(t.clamp(min=torch.finfo(t.dtype).tiny)) - outside * outside
+
+
+def grid_log_firing(log_memberships: Tensor, n_mfs: Sequence[int] | None = None) -> Tensor:
+    """Log firing strengths ``Σ_i log μ_i(x_i)`` of all rules of a grid, ``(*B, R)``, eq. (11).
+
+    With ``M`` sets on every input (``n_mfs=None``, log-memberships ``(*B, N, M)``), ``R = M ** N`` and rule ``r``
+    uses set ``r // M**(N-1-i) % M`` on input ``i`` (first input slowest).  With ``n_mfs = (M_1, …, M_N)``, input
+    ``i`` uses its first ``M_i`` of the ``max(n_mfs)`` sets given, ``R = Π M_i``, in the same order.
+    """
+    return _grid(log_memberships.movedim(-2, 0).movedim(-1, 1), n_mfs).movedim(0, -1)
+
+
+def per_rule_log_firing(log_memberships: Tensor) -> Tensor:
+    """Log firing strengths ``Σ_i log μ_{i,r}(x_i)`` of a rule base where rule ``r`` has its own set ``r`` on every
+    input: log-memberships ``(*B, N, R)`` -> ``(*B, R)``, memory and time linear in ``N × R``."""
+    return log_memberships.sum(-2)
+
+
+FIRINGS = ("product", "htsk", "logtsk")
+
+
+def log_firing(log_products: Tensor, n_inputs: int, firing: str = "product") -> Tensor:
+    r"""The unnormalised log firing strengths ``(*B, R)`` whose softmax over the rules is ``w̄``.
+
+    From ``s_r = Σ_i log μ_{i,r}(x_i)`` (the product t-norm in the log domain, ``log_products``):
+
+    - ``"product"``: ``s_r`` (eq. (11); normalised, eq. (12)).
+    - ``"htsk"``: ``s_r / N``, the log of the geometric mean of the memberships (Cui, Wu & Xu 2021, "Curse of
+      dimensionality for TSK fuzzy neural networks"): the softmax no longer saturates as ``N`` grows.
+    - ``"logtsk"``: ``-log(-s_r)``, so that ``w̄_r = (1 / -s_r) / Σ_k (1 / -s_k)`` (the same paper's LogTSK, the
+      inverse-log normalisation of highFIS's ``InvLogDefuzzifier``); ``-s_r`` is floored at ``tiny``, so a point
+      at every centre of a rule gives that rule a large but finite score.
+    """
+    if firing == "product":
+        return log_products
+    if firing == "htsk":
+        return log_products / n_inputs
+    if firing == "logtsk":
+        return -torch.log((-log_products).clamp(min=torch.finfo(log_products.dtype).tiny))
+    raise ValueError(f"firing must be one of {FIRINGS}, got {firing!r}")
+
+
+def normalized_firing(log_firing: Tensor, rule_mask: Tensor | None = None) -> Tensor:
+    """``w̄ = softmax(log_firing)`` over the rules (the last axis), eq. (12) without 0/0.
+
+    ``rule_mask`` (bool, or float ``>= 0``, broadcastable to ``log_firing``) weights each rule's firing before the
+    normalisation: a rule with mask 0 gets ``w̄ = 0`` (DropRule).  A sample whose rules are all masked keeps every
+    rule (its mask is ignored): there is no output without a rule, and a silent 0 would be wrong.
+    """
+    if rule_mask is None:
+        return torch.softmax(log_firing, dim=-1)
+    mask = rule_mask.to(log_firing.dtype).expand_as(log_firing)
+    log_mask = torch.log(mask)  # 0 -> -inf: the rule's weight is 0
+    return torch.softmax(torch.where((mask > 0).any(-1, keepdim=True), log_firing + log_mask, log_firing), dim=-1)
+
+
+def tsk_from_firing(firing: Tensor, x: Tensor, consequents: Tensor, order: int = 0) -> Tensor:
+    """The crisp output ``(*B, O)`` of eqs. (13)–(14) from normalised firing strengths ``(*B, R)`` (any rule base,
+    firing and shape), the input ``(*B, N)`` and consequents ``(*P, R, O)`` or ``(*P, R, O, N + 1)``."""
+    _check_order(order)
+    x, firing, consequents = _aligned((x, 1), (firing, 1), (consequents, 2 + order))
+    return _defuzzify(firing.movedim(-1, 0), x, consequents, order)[0].movedim(0, -1)
 
 
 class TSKGradients(NamedTuple):
@@ -107,16 +244,25 @@ def _antecedent(x: Tensor, centers: Tensor, sigmas: Tensor) -> tuple[Tensor, Ten
         raise ValueError(f"inputs (*, {x.shape[-1]}), centres {tuple(centers.shape)} and widths "
                          f"{tuple(sigmas.shape)} do not describe the same N inputs")
     sigmas_f = _sets_first(sigmas)
-    widths = sigmas_f.abs() + torch.finfo(sigmas.dtype).eps
-    z = (x.movedim(-1, 0).unsqueeze(1) - _sets_first(centers)) / widths  # (x - m) / s
+    z, widths = _standardized(x.movedim(-1, 0).unsqueeze(1), _sets_first(centers), sigmas_f)
     return -z * z, z, widths, sigmas_f  # log of eq. (10)
 
 
-def _grid(log_mu: Tensor) -> Tensor:
-    """``(N, M, *B)`` log-memberships -> ``(R, *B)`` log firing strengths of the grid, eq. (11)."""
-    log_w = log_mu[0]
+def _standardized(x: Tensor, centers: Tensor, sigmas: Tensor) -> tuple[Tensor, Tensor]:
+    """``z = (x - m) / s`` and ``s = |sigma| + eps`` of broadcastable tensors: the Gaussian of eq. (10)."""
+    widths = positive(sigmas)
+    return (x - centers) / widths, widths
+
+
+def _grid(log_mu: Tensor, n_mfs: Sequence[int] | None = None) -> Tensor:
+    """``(N, M, *B)`` log-memberships -> ``(R, *B)`` log firing strengths of the grid, eq. (11) (input ``i`` with
+    its first ``n_mfs[i]`` sets when given)."""
+    def sets(i: int) -> Tensor:
+        return log_mu[i] if n_mfs is None else log_mu[i, :n_mfs[i]]
+
+    log_w = sets(0)
     for i in range(1, log_mu.shape[0]):
-        log_w = (log_w.unsqueeze(1) + log_mu[i].unsqueeze(0)).flatten(0, 1)  # the new input varies fastest
+        log_w = (log_w.unsqueeze(1) + sets(i).unsqueeze(0)).flatten(0, 1)  # the new input varies fastest
     return log_w
 
 
@@ -149,11 +295,26 @@ def _aligned(*tensors: tuple[Tensor, int]) -> list[Tensor]:
 
 
 def _forward(x: Tensor, centers: Tensor, sigmas: Tensor, consequents: Tensor, order: int) -> tuple[Tensor, dict]:
-    if order not in (0, 1):
-        raise ValueError(f"order must be 0 or 1, got {order!r}")
+    _check_order(order)
     x, centers, sigmas, consequents = _aligned((x, 1), (centers, 2), (sigmas, 2), (consequents, 2 + order))
     log_mu, z, widths, sigmas_f = _antecedent(x, centers, sigmas)
     firing = _softmax_over_rules(_grid(log_mu))  # eq. (12), (R, *B)
+    y, rule_out, k, x1 = _defuzzify(firing, x, consequents, order)
+    saved = {"z": z, "widths": widths, "sigmas": sigmas_f, "firing": firing, "rule_out": rule_out, "y": y,
+             "k": k, "x1": x1}
+    return y.movedim(0, -1), saved
+
+
+def _check_order(order: int) -> None:
+    if order not in (0, 1):
+        raise ValueError(f"order must be 0 or 1, got {order!r}")
+
+
+def _defuzzify(firing: Tensor, x: Tensor, consequents: Tensor, order: int
+               ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+    """Eqs. (13)–(14): ``y`` ``(O, *B)`` from the normalised firing ``(R, *B)``, the (aligned) input ``(*B, N)`` and
+    consequents ``(*P, R, O[, N + 1])``; also each rule's output, the consequents and ``[x, 1]`` in the rules-first
+    layout, for the closed-form backward."""
     if order == 0:
         k = consequents.movedim(-2, 0).movedim(-1, 1)  # (R, O, *P)
         rule_out = k
@@ -163,9 +324,7 @@ def _forward(x: Tensor, centers: Tensor, sigmas: Tensor, consequents: Tensor, or
         x1 = torch.cat([x.movedim(-1, 0), torch.ones_like(x[..., :1]).movedim(-1, 0)])  # (N + 1, *B)
         rule_out = (k * x1).sum(2)  # eq. (13), first order: a_r · x + b_r
     y = (firing.unsqueeze(1) * rule_out).sum(0)  # eq. (14), (O, *B)
-    saved = {"z": z, "widths": widths, "sigmas": sigmas_f, "firing": firing, "rule_out": rule_out, "y": y,
-             "k": k, "x1": x1}
-    return y.movedim(0, -1), saved
+    return y, rule_out, k, x1
 
 
 def _backward(saved: dict, grad_output: Tensor, order: int) -> dict[str, Tensor]:
