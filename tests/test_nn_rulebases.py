@@ -224,6 +224,9 @@ def test_huge_finite_inputs_keep_the_dominant_rule():
     tsk = TSK(1, 1, 3, consequents=[[1.0], [4.0], [7.0]])  # float32: sets at -1, 0, 1
     for value, dominant in ((1e8, 7.0), (1e16, 7.0), (1e30, 7.0), (3e38, 7.0), (-1e16, 1.0)):
         assert tsk(torch.tensor([[value]])).item() == pytest.approx(dominant), value
+    double = TSK(1, 1, 3, consequents=[[1.0], [4.0], [7.0]], dtype=DOUBLE)
+    for value, dominant in ((1e154, 7.0), (1.7e308, 7.0), (-1e200, 1.0)):  # z² of 1e154 overflowed to inf: NaN
+        assert double(torch.tensor([[value]], dtype=DOUBLE)).item() == pytest.approx(dominant), value
     x = torch.tensor([[1e16]], requires_grad=True)
     tsk(x).sum().backward()
     assert x.grad.item() == 0  # the output saturates beyond the box where the sets are exact
@@ -284,3 +287,14 @@ def test_a_per_rule_system_prints_its_rules_in_words_and_its_shape():
     for fragment in ["rule_base=per_rule", "rules=64", "firing=htsk", "membership=bell", "learners=2", "'x100'"]:
         assert fragment in text
     assert TSK(2, 1, 3).rules_text(precision=1)[0] == "IF x1 is N AND x2 is N THEN y = 0.0"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("shape", "firing"), [("triangular", "logtsk"), ("gaussian", "htsk")])
+def test_the_per_rule_layer_compiles_as_one_graph(shape, firing):
+    tsk = TSK(5, 2, rules="per_rule", n_rules=4, firing=firing, membership=shape, order=1, learners=3)
+    with torch.no_grad():
+        tsk.consequents.normal_(generator=torch.Generator().manual_seed(7))
+    x = torch.randn(3, 8, 5, generator=torch.Generator().manual_seed(8))
+    compiled = torch.compile(tsk, fullgraph=True, dynamic=False)  # no value check, no branch on a value
+    torch.testing.assert_close(compiled(x), tsk(x), rtol=1e-5, atol=1e-6)
