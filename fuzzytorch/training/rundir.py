@@ -44,12 +44,11 @@ def _own_directory() -> str:
 def check_path(out: Path) -> None:
     """Refuse a run directory that cannot be one: a file, under a file, or with a name too long."""
     out = Path(out)
-    for part in out.absolute().parts:
+    try:
+        limit = os.pathconf(out.absolute().anchor, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
         limit = 255
-        try:
-            limit = os.pathconf(out.anchor or "/", "PC_NAME_MAX")
-        except (OSError, ValueError, AttributeError):
-            pass
+    for part in out.absolute().parts:
         if len(os.fsencode(part)) > limit:
             raise RunRefused(f"the run directory {str(out)[:80]}…: a name in it is {len(os.fsencode(part))} bytes "
                              f"long, more than the {limit} the file system takes; {_own_directory()}")
