@@ -31,6 +31,7 @@ EPSILON_GREEDY = 4  # Q(λ)-learning: whether to explore (eq. (41))
 RANDOM_ACTION = 5  # Q(λ)-learning: which random action
 CRITIC_INIT = 11  # Dai et al.: the critic network's initial weights
 GAME_START = 6  # a game's own random start (classic control, random pursuer rings): counter = episode × draws + i
+KMEANS_INIT = 21  # fuzzytorch.nn.init: k-means++ / fuzzy c-means starts (no role): counter = the centre's index
 EVADER_OFFSET = 100  # the evader's id of a kind of draw is the pursuer's + 100
 SECOND_UNIFORM_OFFSET = 1000  # normal(): Box–Muller's second uniform comes from stream + 1000
 
