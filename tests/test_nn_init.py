@@ -1,12 +1,16 @@
-"""Sets and consequents from data (fuzzytorch.nn.init) and the regularisers (fuzzytorch.nn.regularization)."""
+"""Sets and consequents from data (fuzzytorch.nn.init), the regularisers (fuzzytorch.nn.regularization), and
+layers that pickle (the estimators hold them)."""
 
 import math
+import pickle
 
 import numpy as np
 import pytest
 import torch
 
+from fuzzytorch.nn import TSK
 from fuzzytorch.nn.init import cluster_sigmas, fuzzy_cmeans, kmeans, kmeans_plusplus, lstsq_consequents, quantile_sets
+from fuzzytorch.nn.membership import SHAPES
 from fuzzytorch.nn.regularization import consequent_l2, drop_rule_mask, uniform_regularization
 
 
@@ -160,6 +164,14 @@ def test_consequent_l2_leaves_first_order_biases_out():
     assert torch.equal(consequent_l2(first, 1), torch.full((2,), 9.0))
     assert torch.equal(consequent_l2(first, 1, include_bias=True), torch.full((2,), 12.0))
     assert torch.equal(consequent_l2(torch.ones(2, 3, 2), 0), torch.full((2,), 6.0))
+
+
+@pytest.mark.parametrize("shape", sorted(SHAPES))
+def test_layers_of_every_shape_pickle(shape):
+    layer = TSK(3, 2, rules="per_rule", n_rules=4, firing="htsk", order=1, membership=shape)
+    copy = pickle.loads(pickle.dumps(layer))  # what scikit-learn's clone, joblib and pickled estimators need
+    x = torch.randn(5, 3, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(copy(x), layer(x)) and copy.antecedent.shape is layer.antecedent.shape
 
 
 @pytest.mark.parametrize(("call", "match"), [

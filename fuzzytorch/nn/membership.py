@@ -55,6 +55,14 @@ class Shape:
     scale: Callable[[Mapping[str, Tensor]], Tensor]
     describe: Callable[[Mapping[str, float], int], str]
 
+    def __reduce__(self) -> tuple[Callable[[str], Shape], tuple[str]]:
+        """Pickle a shape by its name (its functions are lambdas): layers pickle, estimators holding them too."""
+        return _shape_named, (self.name,)
+
+
+def _shape_named(name: str) -> Shape:
+    return SHAPES[name]
+
 
 def _even(low: float, high: float, m: int, dtype: torch.dtype) -> tuple[Tensor, float]:
     """``m`` centres evenly over ``[low, high]`` (one in the middle for ``m = 1``) and half the gap between
