@@ -1,7 +1,11 @@
 """fuzzytorch.sklearn: scikit-learn's estimator checks, a learning check, the learner batch, Pipeline, GridSearchCV."""
 
+import contextlib
+import io
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,12 +34,20 @@ def scaled_split(load, seed=0, **kwargs):
     return train_test_split(X, y, test_size=0.25, random_state=seed, **kwargs)
 
 
-def test_defaults_learn_breast_cancer_held_out():
-    X_train, X_test, y_train, y_test = scaled_split(load_breast_cancer, stratify=load_breast_cancer().target)
-    model = make_pipeline(StandardScaler(), TSKClassifier(random_state=0)).fit(X_train, y_train)
-    assert model.score(X_test, y_test) >= 0.93  # LogisticRegression: 0.958 on this split; the majority class 0.63
-    proba = model.predict_proba(X_test)
-    assert np.allclose(proba.sum(1), 1.0) and proba.shape == (len(X_test), 2)
+def test_readme_example_learns_breast_cancer_held_out():
+    """The README's example: the defaults on a held-out quarter of breast cancer, printed as the README shows."""
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    section = readme[readme.index("### Estimators for scikit-learn, sets from data"):]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    shown = re.search(r"```text\n(.*?)```", section, flags=re.S).group(1).splitlines()
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "README.md", "exec"), {})
+    printed = out.getvalue().splitlines()
+    accuracy = float(printed[0].split()[-1])
+    assert accuracy >= 0.93  # LogisticRegression: 0.958 on this split; the majority class 0.63
+    assert accuracy == pytest.approx(float(shown[0].split()[-1]), abs=0.015)  # one sample of 143 either way
+    assert printed[1].startswith("IF x1 is about ") and shown[1].startswith("IF x1 is about ")
 
 
 @pytest.mark.slow
@@ -59,14 +71,15 @@ def test_n_learners_keeps_the_best_on_validation_and_it_is_that_learners_system(
     y = X @ np.array([1.0, -2.0, 0.5, 0.0]) + 0.05 * rng.normal(size=300)
     # zero order: learner 1's huge weight decay pins every consequent to 0 (the mean), so learner 0 must be kept,
     # and the system kept is the one a fit with learner 0's settings alone gives
-    grid = TSKRegressor(order=0, n_learners=2, weight_decay=[0.0, 1e4], init_consequents="zeros", random_state=0)
+    grid = TSKRegressor(order=0, n_learners=2, weight_decay=[0.0, 1e4], init_consequents="zeros", max_epochs=40,
+                        random_state=0)
     grid.fit(X, y)
     assert grid.best_learner_ == 0 == int(np.argmin(grid.validation_losses_))
     assert grid.validation_losses_[1] > 0.5 > 10 * grid.validation_losses_[0]
     assert [p["weight_decay"] for p in grid.learner_params_] == [0.0, 1e4]
-    alone = TSKRegressor(order=0, weight_decay=0.0, init_consequents="zeros", random_state=0).fit(X, y)
+    alone = TSKRegressor(order=0, weight_decay=0.0, init_consequents="zeros", max_epochs=40, random_state=0).fit(X, y)
     assert np.allclose(grid.predict(X), alone.predict(X), atol=1e-3)
-    seeds = TSKClassifier(n_learners=4, random_state=0).fit(*load_wine(return_X_y=True))
+    seeds = TSKClassifier(n_learners=4, max_epochs=10, random_state=0).fit(*load_wine(return_X_y=True))
     assert seeds.best_learner_ == int(np.argmin(seeds.validation_losses_))
     assert len(set(np.round(seeds.validation_losses_, 6))) == 4  # four different starts
 
