@@ -44,9 +44,13 @@ def regression_data() -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 # Round 1: a grid over the rule count, the batch, the consequents' decay and their start (lr 0.01, patience 20,
 # validation_fraction 0.2, sigma_scale 1).  Round 2: single changes to round 1's choice.
-ROUND_1 = [dict(zip(("n_rules", "batch_size", "weight_decay", "init_consequents"), values, strict=True))
+ROUND_1 = [{**dict(zip(("n_rules", "batch_size", "weight_decay", "init_consequents"), values, strict=True)),
+            "validation_fraction": 0.2}
            for values in itertools.product([8, 16, 32], [32, 64], [1e-4, 1e-2], ["lstsq", "zeros"])]
-ROUND_2 = [{}, {"sigma_scale": 2.0}, {"ur_weight": 1.0}, {"validation_fraction": 0.1}, {"learning_rate": 0.03}]
+ROUND_1_CHOICE = {"n_rules": 8, "batch_size": 32, "weight_decay": 1e-4, "init_consequents": "lstsq",
+                  "validation_fraction": 0.2}
+ROUND_2 = [ROUND_1_CHOICE, *({**ROUND_1_CHOICE, **change} for change in (
+    {"sigma_scale": 2.0}, {"ur_weight": 1.0}, {"validation_fraction": 0.1}, {"learning_rate": 0.03}))]
 
 
 def main() -> None:
@@ -66,7 +70,8 @@ def main() -> None:
             cv = cross_validate(make_pipeline(StandardScaler(), estimator(random_state=0, **params)), X, y, cv=folds)
             scores.append(cv["test_score"].mean())
             fit += cv["fit_time"].sum()
-        print(f"| {params or 'the defaults'} | " + " | ".join(f"{s:.3f}" for s in scores)
+        changed = {k: v for k, v in params.items() if args.round == 1 or ROUND_1_CHOICE.get(k) != v}
+        print(f"| {changed or 'round 1 choice'} | " + " | ".join(f"{s:.3f}" for s in scores)
               + f" | {np.mean(scores):.3f} | {fit:.1f} |", flush=True)
 
 
