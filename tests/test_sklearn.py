@@ -20,8 +20,8 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from fuzzytorch.sklearn import TSKClassifier, TSKRegressor
 
-# The checks fit dozens of times on tiny data: 30 epochs keep them fast and still pass their accuracy checks.
-QUICK = {"max_epochs": 30, "random_state": 0}
+# The checks fit dozens of times on tiny data: 10 epochs (after the least-squares start) pass their accuracy checks.
+QUICK = {"max_epochs": 10, "random_state": 0}
 
 
 @parametrize_with_checks([TSKClassifier(**QUICK), TSKRegressor(**QUICK)])
