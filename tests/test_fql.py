@@ -191,9 +191,9 @@ def test_learns_cartpole_quickly() -> None:
 @pytest.mark.slow
 @pytest.mark.learning
 def test_learns_cartpole() -> None:
-    """The defaults at their budget, 16 learners × 300 episodes (measured compiled: 13 of 16 final controllers at
-    475 or more over Gymnasium's 100 seeded starts; eagerly the rounding differs, so the check allows a few
-    less)."""
-    agent, state, _ = train_cartpole(16, 300)
+    """The defaults at their budget, 16 learners (seeds 16-31) × 300 episodes: measured with a compiled copy of
+    this loop, 13 of 16 final controllers at 475 or more over Gymnasium's 100 seeded starts; eagerly the rounding
+    differs, so the check allows a few less."""
+    agent, state, _ = train_cartpole(16, 300, seed=16)
     final = greedy_returns(agent, state, gymnasium_starts(100)).mean(1)
     assert int((final >= 475).sum()) >= 10 and final.median() >= 475

@@ -27,7 +27,7 @@ over Gymnasium's 100 seeded starts; the README's section has the table).  The vo
 preferences, not by how much they prefer, so near the upright state the central rule alone decides and the policy
 cannot switch where it must: after 100 episodes (3 sets) its controllers had a median return of 61, against 195
 for ``policy="q"`` after 300.  With 3 Gaussian sets per input (81 rules) 1 learner of 16 reached 475; with 5 (625
-rules) 11 of 16 at α from 0.1 to 0.01, 13 of 16 at α from 0.03 to 0.003 (the default), 7-8 of 16 with the
+rules) 11 of 16 at α from 0.1 to 0.01, 13 of 16 (other seeds) at α from 0.03 to 0.003 (the default), 7-8 of 16 with the
 velocities' sets over ±2 / ±2.5 instead of the observation space's ±3 / ±3.5.  The rest, not tuned: q-values
 optimistic at ``1 / (1 − γ)`` (the return of a reward of 1 forever: every update lowers the tried action, so the
 other is tried next), γ = 0.99 (a horizon of ~100 steps), λ = 0.8, ε from 0.1 to 0 linearly over the episodes
