@@ -53,6 +53,15 @@ def test_kmeans_on_well_separated_blobs_finds_them_and_is_on_the_data_dtype():
     assert len(pairs) == 4  # every blob one cluster, every cluster one blob
 
 
+def test_kmeans_and_cmeans_in_float32_are_exact_for_data_far_from_the_origin():
+    x = blobs().float()  # unit-variance blobs; + 1e5: |x|² ~ 5e10, whose float32 rounding (~4e3) swamps distances ~1
+    for cluster in (kmeans, fuzzy_cmeans):
+        near, far = cluster(x, 4, seed=0), cluster(x + 1e5, 4, seed=0)
+        assert far.inertia.item() == pytest.approx(near.inertia.item(), rel=1e-2)
+        # the same clusters, to the data's own float32 resolution at 1e5 (0.008)
+        torch.testing.assert_close(far.centers - 1e5, near.centers, rtol=0, atol=0.1)
+
+
 def test_fuzzy_cmeans_memberships_sum_to_one_and_stay_finite_on_a_centre():
     x = blobs()
     result = fuzzy_cmeans(x, 4, learners=2, seed=0)

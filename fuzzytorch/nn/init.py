@@ -345,7 +345,13 @@ def _start(x: Tensor, k: int, learners: int | None, seed: int, init: Tensor | No
 
 def _squared_distances(x3: Tensor, centers: Tensor) -> Tensor:
     """``(L, B, k)`` squared distances of ``x3`` ``(L or 1, B, N)`` to ``centers`` ``(L, k, N)`` (one matrix
-    product; rounding can go below zero, hence the clamp)."""
+    product; rounding can go below zero, hence the clamp).
+
+    Both are first moved by the data's mean (as scikit-learn's ``KMeans`` does): ``|x|² - 2 x·c + |c|²`` cancels
+    ``|x|²``, whose rounding would otherwise swamp the distances of data far from the origin (float32 data at
+    ``1e5 ± 1``)."""
+    mean = x3.mean(-2, keepdim=True)
+    x3, centers = x3 - mean, centers - mean
     cross = x3 @ centers.mT
     return (x3.pow(2).sum(-1, keepdim=True) - 2 * cross + centers.pow(2).sum(-1).unsqueeze(-2)).clamp_min(0)
 
