@@ -23,6 +23,7 @@ Examples::
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -58,6 +59,16 @@ _PER_LEARNER = {
     "ur_weight": (0.0, math.inf, True),
     "drop_rule": (0.0, 1.0, True),
 }
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (numpy's included, ``np.float32(0.01)`` from a grid), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _as_tensors(values: dict[str, np.ndarray]) -> dict[str, Tensor]:
+    """The per-learner hyper-parameters as the ``(L,)`` float32 tensors the training loop uses."""
+    return {name: torch.as_tensor(value, dtype=torch.float32) for name, value in values.items()}
 
 
 class _TSKEstimator(BaseEstimator):
@@ -103,8 +114,8 @@ class _TSKEstimator(BaseEstimator):
         self.verbose = verbose
 
     # ------------------------------------------------------------------------------------------ hyper-parameters
-    def _check_params(self) -> dict[str, Tensor]:
-        """Validate every hyper-parameter; the per-learner ones as ``(L,)`` float tensors."""
+    def _check_params(self) -> dict[str, np.ndarray]:
+        """Validate every hyper-parameter; the per-learner ones as ``(L,)`` float64 arrays (the values given)."""
         for name in ("n_rules", "max_epochs", "patience", "batch_size", "n_learners"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -115,9 +126,9 @@ class _TSKEstimator(BaseEstimator):
             raise ValueError(f"firing must be 'product', 'htsk' or 'logtsk', got {self.firing!r}")
         if self.init_consequents not in ("lstsq", "zeros"):
             raise ValueError(f"init_consequents must be 'lstsq' or 'zeros', got {self.init_consequents!r}")
-        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+        if not (_is_real(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
-        if not (isinstance(self.validation_fraction, (int, float)) and 0 <= self.validation_fraction < 1):
+        if not (_is_real(self.validation_fraction) and 0 <= self.validation_fraction < 1):
             raise ValueError(f"validation_fraction must be in [0, 1), got {self.validation_fraction!r}")
         values = {}
         for name, (low, high, low_ok) in _PER_LEARNER.items():
@@ -129,13 +140,14 @@ class _TSKEstimator(BaseEstimator):
             if not np.all(((listed >= low) if low_ok else (listed > low)) & (listed < high)):
                 bracket = "[" if low_ok else "("
                 raise ValueError(f"{name} must be in {bracket}{low}, {high}), got {value!r}")
-            values[name] = torch.as_tensor(np.broadcast_to(listed, (self.n_learners,)).copy(), dtype=torch.float32)
+            values[name] = np.broadcast_to(listed, (self.n_learners,)).copy()
         return values
 
     # ----------------------------------------------------------------------------------------------- fitting
     def _fit(self, X: np.ndarray, targets: Tensor, n_outputs: int, stratify: np.ndarray | None) -> None:
         """Build and train ``n_learners`` systems on ``(X, targets)`` and keep the best as ``model_``."""
-        hyper = self._check_params()
+        given = self._check_params()
+        hyper = _as_tensors(given)
         random_state = check_random_state(self.random_state)
         seed = int(random_state.randint(np.iinfo(np.int32).max))
         device = torch.device(self.device)
@@ -171,7 +183,7 @@ class _TSKEstimator(BaseEstimator):
         self.n_iter_ = epoch + 1
         self.best_learner_ = winner
         self.validation_losses_ = best_loss.cpu().numpy()
-        self.learner_params_ = [{name: float(v[k]) for name, v in hyper.items()} for k in range(learners)]
+        self.learner_params_ = [{name: float(v[k]) for name, v in given.items()} for k in range(learners)]
         self._optimizer = None  # partial_fit starts its own
 
     def _split(self, n_samples: int, stratify: np.ndarray | None, random_state: np.random.RandomState
@@ -249,7 +261,7 @@ class _TSKEstimator(BaseEstimator):
 
     def _partial_fit(self, X: np.ndarray, targets: Tensor, n_outputs: int) -> None:
         """One epoch on ``(X, targets)``: the first call builds the system from this batch."""
-        hyper = self._check_params()
+        hyper = _as_tensors(self._check_params())
         device = torch.device(self.device)
         x = torch.tensor(X, dtype=torch.float32, device=device)  # a copy: X may be read-only
         targets = targets.to(device)

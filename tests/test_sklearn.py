@@ -139,6 +139,16 @@ def test_clear_errors_name_the_parameter(params, match):
         TSKClassifier(**params).fit(X, y)
 
 
+def test_numpy_hyper_parameters_are_taken_and_reported_as_given():
+    X, y = load_wine(return_X_y=True)
+    model = TSKClassifier(n_rules=2, learning_rate=np.float32(0.01), validation_fraction=np.float32(0.2),
+                          n_learners=2, weight_decay=np.array([1e-4, 1e-3]), max_epochs=2, random_state=0)
+    model.fit(StandardScaler().fit_transform(X), y)  # np.logspace / np.float32 grids, as GridSearchCV passes them
+    assert [p["weight_decay"] for p in model.learner_params_] == [1e-4, 1e-3]  # not their float32 roundings
+    with pytest.raises(ValueError, match="learning_rate must be > 0"):
+        TSKClassifier(learning_rate=True).fit(X, y)
+
+
 def test_import_fuzzytorch_does_not_import_sklearn():
     code = "import sys, fuzzytorch, fuzzytorch.nn, fuzzytorch.nn.init; print('sklearn' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() \
