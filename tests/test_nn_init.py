@@ -67,9 +67,12 @@ def test_fuzzy_cmeans_memberships_sum_to_one_and_stay_finite_on_a_centre():
     result = fuzzy_cmeans(x, 4, learners=2, seed=0)
     assert torch.allclose(result.memberships.sum(-1), torch.ones(2, 240, dtype=torch.float64), atol=1e-12)
     assert (result.memberships >= 0).all()
-    # a point exactly on a centre: membership one there, no 0/0
-    on_centre = fuzzy_cmeans(x, 4, init=x[:4], max_iter=1)
-    assert torch.isfinite(on_centre.memberships).all()
+    # points exactly on a centre (which stays there: its cluster is those points): membership one there, no 0/0
+    twice = torch.tensor([[0.0, 0.0], [3.0, 3.0]], dtype=torch.float64).repeat(5, 1)
+    on_centre = fuzzy_cmeans(twice, 2, init=twice[:2], max_iter=3)
+    torch.testing.assert_close(on_centre.centers, twice[:2], rtol=0, atol=1e-12)
+    torch.testing.assert_close(on_centre.memberships, torch.eye(2, dtype=torch.float64).repeat(5, 1), rtol=0,
+                               atol=1e-12)
     with pytest.raises(ValueError, match="fuzzifier must be > 1"):
         fuzzy_cmeans(x, 4, fuzzifier=1.0)
 
