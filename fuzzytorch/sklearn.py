@@ -71,6 +71,16 @@ def _as_tensors(values: dict[str, np.ndarray]) -> dict[str, Tensor]:
     return {name: torch.as_tensor(value, dtype=torch.float32) for name, value in values.items()}
 
 
+def _training_tensor(X: np.ndarray, device: torch.device) -> Tensor:
+    """``X`` as the float32 tensor training uses (a copy: ``X`` may be read-only), refused with a ``ValueError`` when
+    its squared spread overflows float32 (k-means, the widths and the least squares would give inf and NaN)."""
+    x = torch.tensor(X, dtype=torch.float32, device=device)
+    if not bool(torch.isfinite((x - x.mean(0)).pow(2).sum(-1)).all()):
+        raise ValueError(f"X has values up to {float(np.abs(X).max()):.3g}: too large for float32 training (their "
+                         "squares overflow); scale it first, e.g. make_pipeline(StandardScaler(), ...)")
+    return x
+
+
 class _TSKEstimator(BaseEstimator):
     """What the classifier and the regressor share: validation, the build from data, the training loop."""
 
@@ -152,7 +162,7 @@ class _TSKEstimator(BaseEstimator):
         seed = int(random_state.randint(np.iinfo(np.int32).max))
         device = torch.device(self.device)
         generator = torch.Generator(device=device).manual_seed(seed)
-        x = torch.tensor(X, dtype=torch.float32, device=device)  # a copy: X may be read-only
+        x = _training_tensor(X, device)
         targets = targets.to(device)
         train, val = self._split(len(X), stratify, random_state)
         model = self._build(x[train], targets[train], n_outputs, self.n_learners, seed, hyper)
@@ -263,7 +273,7 @@ class _TSKEstimator(BaseEstimator):
         """One epoch on ``(X, targets)``: the first call builds the system from this batch."""
         hyper = _as_tensors(self._check_params())
         device = torch.device(self.device)
-        x = torch.tensor(X, dtype=torch.float32, device=device)  # a copy: X may be read-only
+        x = _training_tensor(X, device)
         targets = targets.to(device)
         if getattr(self, "_optimizer", None) is None:
             if not hasattr(self, "model_"):
@@ -284,7 +294,8 @@ class _TSKEstimator(BaseEstimator):
         X = _validate_data(self, X, reset=False, dtype=[np.float64, np.float32])
         parameter = next(self.model_.parameters())
         with torch.no_grad():
-            out = self.model_(torch.as_tensor(X, dtype=parameter.dtype, device=parameter.device))
+            big = float(torch.finfo(parameter.dtype).max)  # beyond it the cast gives inf; the layer saturates anyway
+            out = self.model_(torch.as_tensor(np.clip(X, -big, big), dtype=parameter.dtype, device=parameter.device))
         return out.double().cpu().numpy()
 
     def rules(self, precision: int = 2) -> list[str]:

@@ -149,6 +149,16 @@ def test_numpy_hyper_parameters_are_taken_and_reported_as_given():
         TSKClassifier(learning_rate=True).fit(X, y)
 
 
+def test_values_beyond_float32_are_refused_in_fit_and_saturate_in_predict():
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(40, 2)), np.arange(40) % 2
+    with pytest.raises(ValueError, match=r"X has values up to 2.33e\+20: too large for float32 training"):
+        TSKClassifier(max_epochs=2).fit(X * 1e20, y)  # squares of 1e20 overflow float32: NaN sets, before
+    model = TSKClassifier(max_epochs=2, random_state=0).fit(X, y)
+    far = model.predict_proba(np.array([[1e39, 0.0], [1e300, 0.0]]))  # finite in float64, inf in float32
+    assert np.isfinite(far).all() and np.allclose(far[0], far[1])
+
+
 def test_import_fuzzytorch_does_not_import_sklearn():
     code = "import sys, fuzzytorch, fuzzytorch.nn, fuzzytorch.nn.init; print('sklearn' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() \
