@@ -23,7 +23,6 @@ on an input gets the width ``s = √2 · d``: its set is that cluster's normal d
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -32,6 +31,7 @@ from torch import Tensor
 
 from .. import rng
 from ._learners import check_learners
+from .membership import crossing_sigma
 
 
 class Clusters(NamedTuple):
@@ -176,7 +176,7 @@ def cluster_sigmas(x: Tensor, centers: Tensor, memberships: Tensor, *, fuzzifier
     variance = (weights.unsqueeze(-1) * d2).sum(-3) / weights.sum(-2).unsqueeze(-1).clamp_min(
         torch.finfo(x.dtype).tiny)
     floor = min_sigma * x.std(-2, correction=0, keepdim=True) + torch.finfo(x.dtype).eps
-    return torch.maximum(scale * (2 * variance).sqrt(), floor)
+    return torch.maximum(scale * _density_width(variance), floor)
 
 
 def quantile_sets(x: Tensor, n_mfs: int | Sequence[int], *, min_sigma: float = 0.05
@@ -213,12 +213,12 @@ def quantile_sets(x: Tensor, n_mfs: int | Sequence[int], *, min_sigma: float = 0
     for j, m in enumerate(counts):  # a loop over inputs, each with its own number of sets
         if m == 1:
             c = x[:, j].median().reshape(1)
-            s = math.sqrt(2) * std[j].reshape(1)
+            s = _density_width(x[:, j].var(correction=0)).reshape(1)
         else:
             c = torch.quantile(x[:, j], torch.linspace(0, 1, m, dtype=x.dtype, device=x.device))
             gaps = c.diff()
             mean_gap = torch.cat([gaps[:1], (gaps[1:] + gaps[:-1]) / 2, gaps[-1:]])
-            s = mean_gap / (2 * math.sqrt(math.log(2)))
+            s = crossing_sigma(mean_gap)
         centers.append(c)
         sigmas.append(torch.maximum(s, floor[j]))
     if isinstance(n_mfs, int):
@@ -279,6 +279,12 @@ def lstsq_consequents(firing: Tensor, y: Tensor, x: Tensor | None = None, *, ord
 
 
 # ---------------------------------------------------------------------------------------------- implementation
+def _density_width(variance: Tensor) -> Tensor:
+    """``sqrt(2 d²)``: the width of the set ``exp(-((x - m) / s)²)`` that is a normal density of variance ``d²``,
+    scaled to a peak of one."""
+    return (2 * variance).sqrt()
+
+
 def _batched(x: Tensor, k: int, learners: int | None) -> tuple[Tensor, int]:
     """``x`` as ``(L or 1, B, N)`` after checking the arguments; and the number of runs."""
     check_learners(learners)

@@ -72,13 +72,18 @@ def _even(low: float, high: float, m: int, dtype: torch.dtype) -> tuple[Tensor, 
     return torch.linspace(low, high, m, dtype=dtype), (high - low) / (2 * (m - 1))
 
 
+def crossing_sigma(spacing: float | Tensor) -> float | Tensor:
+    """The width ``s`` at which two Gaussian sets ``spacing`` apart cross at membership 1/2:
+    ``exp(-(spacing / (2 s))²) = 1/2``, ``s = spacing / (2 sqrt(ln 2))``."""
+    return spacing / (2 * math.sqrt(math.log(2)))
+
+
 def _gaussian_spread(low: float, high: float, m: int, dtype: torch.dtype) -> dict[str, Tensor]:
     centers, _ = _even(low, high, m, dtype)
     if m == 1:
         return {"centers": centers, "sigmas": torch.tensor([(high - low) / 2], dtype=dtype)}
     spacing = (high - low) / (m - 1)
-    # Neighbouring sets cross at membership 0.5: exp(-(spacing / (2 s))^2) = 1/2.
-    return {"centers": centers, "sigmas": torch.full((m,), spacing / (2 * math.sqrt(math.log(2))), dtype=dtype)}
+    return {"centers": centers, "sigmas": torch.full((m,), crossing_sigma(spacing), dtype=dtype)}
 
 
 def _full(m: int, value: float, dtype: torch.dtype) -> Tensor:
