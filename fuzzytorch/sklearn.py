@@ -244,6 +244,8 @@ class _TSKEstimator(BaseEstimator):
             if bool((drop > 0).any()):
                 mask = drop_rule_mask((learners, len(batch), model.n_rules), drop, generator=generator,
                                       device=x.device)
+            if mask is not None and not model.learners:
+                mask = mask[0]  # a single system (partial_fit's) takes (B, R)
             out = self._as_learners(model, model(xb if model.learners else xb[0], rule_mask=mask))
             loss = self._loss(out, targets[batch]) + decay * consequent_l2(model.consequents, self.order)
             if bool((ur_weight > 0).any()):

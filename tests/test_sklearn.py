@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 pytest.importorskip("sklearn")
 
@@ -113,6 +114,18 @@ def test_partial_fit_improves_and_keeps_the_system():
     for _ in range(3):
         regressor.partial_fit(Xd, yd)
     assert regressor.score(Xd, yd) > 0.4
+
+
+def test_partial_fit_trains_with_drop_rule():
+    X, y = load_wine(return_X_y=True)
+    X = StandardScaler().fit_transform(X)
+    models = [TSKClassifier(drop_rule=p, random_state=0) for p in (0.0, 0.5)]
+    for model in models:
+        for _ in range(3):
+            model.partial_fit(X, y, classes=[0, 1, 2])
+    dropped = models[1].model_.consequents.detach()
+    assert torch.isfinite(dropped).all() and not torch.equal(dropped, models[0].model_.consequents.detach())
+    assert models[1].score(X, y) >= 0.9
 
 
 def test_rules_name_the_inputs_and_every_class():
