@@ -23,6 +23,7 @@ Examples::
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -58,6 +59,26 @@ _PER_LEARNER = {
     "ur_weight": (0.0, math.inf, True),
     "drop_rule": (0.0, 1.0, True),
 }
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (numpy's included, ``np.float32(0.01)`` from a grid), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _as_tensors(values: dict[str, np.ndarray]) -> dict[str, Tensor]:
+    """The per-learner hyper-parameters as the ``(L,)`` float32 tensors the training loop uses."""
+    return {name: torch.as_tensor(value, dtype=torch.float32) for name, value in values.items()}
+
+
+def _training_tensor(X: np.ndarray, device: torch.device) -> Tensor:
+    """``X`` as the float32 tensor training uses (a copy: ``X`` may be read-only), refused with a ``ValueError`` when
+    its squared spread overflows float32 (k-means, the widths and the least squares would give inf and NaN)."""
+    x = torch.tensor(X, dtype=torch.float32, device=device)
+    if not bool(torch.isfinite((x - x.mean(0)).pow(2).sum(-1)).all()):
+        raise ValueError(f"X has values up to {float(np.abs(X).max()):.3g}: too large for float32 training (their "
+                         "squares overflow); scale it first, e.g. make_pipeline(StandardScaler(), ...)")
+    return x
 
 
 class _TSKEstimator(BaseEstimator):
@@ -103,8 +124,8 @@ class _TSKEstimator(BaseEstimator):
         self.verbose = verbose
 
     # ------------------------------------------------------------------------------------------ hyper-parameters
-    def _check_params(self) -> dict[str, Tensor]:
-        """Validate every hyper-parameter; the per-learner ones as ``(L,)`` float tensors."""
+    def _check_params(self) -> dict[str, np.ndarray]:
+        """Validate every hyper-parameter; the per-learner ones as ``(L,)`` float64 arrays (the values given)."""
         for name in ("n_rules", "max_epochs", "patience", "batch_size", "n_learners"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -115,9 +136,9 @@ class _TSKEstimator(BaseEstimator):
             raise ValueError(f"firing must be 'product', 'htsk' or 'logtsk', got {self.firing!r}")
         if self.init_consequents not in ("lstsq", "zeros"):
             raise ValueError(f"init_consequents must be 'lstsq' or 'zeros', got {self.init_consequents!r}")
-        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+        if not (_is_real(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
-        if not (isinstance(self.validation_fraction, (int, float)) and 0 <= self.validation_fraction < 1):
+        if not (_is_real(self.validation_fraction) and 0 <= self.validation_fraction < 1):
             raise ValueError(f"validation_fraction must be in [0, 1), got {self.validation_fraction!r}")
         values = {}
         for name, (low, high, low_ok) in _PER_LEARNER.items():
@@ -129,18 +150,19 @@ class _TSKEstimator(BaseEstimator):
             if not np.all(((listed >= low) if low_ok else (listed > low)) & (listed < high)):
                 bracket = "[" if low_ok else "("
                 raise ValueError(f"{name} must be in {bracket}{low}, {high}), got {value!r}")
-            values[name] = torch.as_tensor(np.broadcast_to(listed, (self.n_learners,)).copy(), dtype=torch.float32)
+            values[name] = np.broadcast_to(listed, (self.n_learners,)).copy()
         return values
 
     # ----------------------------------------------------------------------------------------------- fitting
     def _fit(self, X: np.ndarray, targets: Tensor, n_outputs: int, stratify: np.ndarray | None) -> None:
         """Build and train ``n_learners`` systems on ``(X, targets)`` and keep the best as ``model_``."""
-        hyper = self._check_params()
+        given = self._check_params()
+        hyper = _as_tensors(given)
         random_state = check_random_state(self.random_state)
         seed = int(random_state.randint(np.iinfo(np.int32).max))
         device = torch.device(self.device)
         generator = torch.Generator(device=device).manual_seed(seed)
-        x = torch.tensor(X, dtype=torch.float32, device=device)  # a copy: X may be read-only
+        x = _training_tensor(X, device)
         targets = targets.to(device)
         train, val = self._split(len(X), stratify, random_state)
         model = self._build(x[train], targets[train], n_outputs, self.n_learners, seed, hyper)
@@ -171,7 +193,7 @@ class _TSKEstimator(BaseEstimator):
         self.n_iter_ = epoch + 1
         self.best_learner_ = winner
         self.validation_losses_ = best_loss.cpu().numpy()
-        self.learner_params_ = [{name: float(v[k]) for name, v in hyper.items()} for k in range(learners)]
+        self.learner_params_ = [{name: float(v[k]) for name, v in given.items()} for k in range(learners)]
         self._optimizer = None  # partial_fit starts its own
 
     def _split(self, n_samples: int, stratify: np.ndarray | None, random_state: np.random.RandomState
@@ -222,6 +244,8 @@ class _TSKEstimator(BaseEstimator):
             if bool((drop > 0).any()):
                 mask = drop_rule_mask((learners, len(batch), model.n_rules), drop, generator=generator,
                                       device=x.device)
+            if mask is not None and not model.learners:
+                mask = mask[0]  # a single system (partial_fit's) takes (B, R)
             out = self._as_learners(model, model(xb if model.learners else xb[0], rule_mask=mask))
             loss = self._loss(out, targets[batch]) + decay * consequent_l2(model.consequents, self.order)
             if bool((ur_weight > 0).any()):
@@ -249,9 +273,9 @@ class _TSKEstimator(BaseEstimator):
 
     def _partial_fit(self, X: np.ndarray, targets: Tensor, n_outputs: int) -> None:
         """One epoch on ``(X, targets)``: the first call builds the system from this batch."""
-        hyper = self._check_params()
+        hyper = _as_tensors(self._check_params())
         device = torch.device(self.device)
-        x = torch.tensor(X, dtype=torch.float32, device=device)  # a copy: X may be read-only
+        x = _training_tensor(X, device)
         targets = targets.to(device)
         if getattr(self, "_optimizer", None) is None:
             if not hasattr(self, "model_"):
@@ -272,7 +296,8 @@ class _TSKEstimator(BaseEstimator):
         X = _validate_data(self, X, reset=False, dtype=[np.float64, np.float32])
         parameter = next(self.model_.parameters())
         with torch.no_grad():
-            out = self.model_(torch.as_tensor(X, dtype=parameter.dtype, device=parameter.device))
+            big = float(torch.finfo(parameter.dtype).max)  # beyond it the cast gives inf; the layer saturates anyway
+            out = self.model_(torch.as_tensor(np.clip(X, -big, big), dtype=parameter.dtype, device=parameter.device))
         return out.double().cpu().numpy()
 
     def rules(self, precision: int = 2) -> list[str]:

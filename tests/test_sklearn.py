@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 pytest.importorskip("sklearn")
 
@@ -115,6 +116,18 @@ def test_partial_fit_improves_and_keeps_the_system():
     assert regressor.score(Xd, yd) > 0.4
 
 
+def test_partial_fit_trains_with_drop_rule():
+    X, y = load_wine(return_X_y=True)
+    X = StandardScaler().fit_transform(X)
+    models = [TSKClassifier(drop_rule=p, random_state=0) for p in (0.0, 0.5)]
+    for model in models:
+        for _ in range(3):
+            model.partial_fit(X, y, classes=[0, 1, 2])
+    dropped = models[1].model_.consequents.detach()
+    assert torch.isfinite(dropped).all() and not torch.equal(dropped, models[0].model_.consequents.detach())
+    assert models[1].score(X, y) >= 0.9
+
+
 def test_rules_name_the_inputs_and_every_class():
     X, y = load_wine(return_X_y=True)
     model = TSKClassifier(n_rules=3, max_epochs=5, random_state=0).fit(StandardScaler().fit_transform(X), y)
@@ -137,6 +150,26 @@ def test_clear_errors_name_the_parameter(params, match):
     X, y = load_wine(return_X_y=True)
     with pytest.raises(ValueError, match=match):
         TSKClassifier(**params).fit(X, y)
+
+
+def test_numpy_hyper_parameters_are_taken_and_reported_as_given():
+    X, y = load_wine(return_X_y=True)
+    model = TSKClassifier(n_rules=2, learning_rate=np.float32(0.01), validation_fraction=np.float32(0.2),
+                          n_learners=2, weight_decay=np.array([1e-4, 1e-3]), max_epochs=2, random_state=0)
+    model.fit(StandardScaler().fit_transform(X), y)  # np.logspace / np.float32 grids, as GridSearchCV passes them
+    assert [p["weight_decay"] for p in model.learner_params_] == [1e-4, 1e-3]  # not their float32 roundings
+    with pytest.raises(ValueError, match="learning_rate must be > 0"):
+        TSKClassifier(learning_rate=True).fit(X, y)
+
+
+def test_values_beyond_float32_are_refused_in_fit_and_saturate_in_predict():
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(40, 2)), np.arange(40) % 2
+    with pytest.raises(ValueError, match=r"X has values up to 2.33e\+20: too large for float32 training"):
+        TSKClassifier(max_epochs=2).fit(X * 1e20, y)  # squares of 1e20 overflow float32: NaN sets, before
+    model = TSKClassifier(max_epochs=2, random_state=0).fit(X, y)
+    far = model.predict_proba(np.array([[1e39, 0.0], [1e300, 0.0]]))  # finite in float64, inf in float32
+    assert np.isfinite(far).all() and np.allclose(far[0], far[1])
 
 
 def test_import_fuzzytorch_does_not_import_sklearn():
