@@ -35,11 +35,15 @@ EVADER_OFFSET = 100  # the evader's id of a kind of draw is the pursuer's + 100
 SECOND_UNIFORM_OFFSET = 1000  # normal(): Box–Muller's second uniform comes from stream + 1000
 
 
-def role_stream(role: str, kind: int = EXPLORATION) -> int:
-    """The stream of draws of ``kind`` (a pursuer's id above) made for ``role`` ("pursuer" or "evader")."""
-    if role not in ("pursuer", "evader"):
-        raise ValueError(f"role must be 'pursuer' or 'evader', got {role!r}")
-    return kind + (EVADER_OFFSET if role == "evader" else 0)
+def role_stream(role: str, kind: int = EXPLORATION, roles: tuple[str, ...] | None = None) -> int:
+    """The stream of draws of ``kind`` (a pursuer's id above) made for ``role``: "pursuer" or "evader" of the
+    two-car game, or the role of index ``i`` in a game's ``roles`` (``kind + i × EVADER_OFFSET``: the first role
+    draws what a pursuer would)."""
+    if role in ("pursuer", "evader"):
+        return kind + (EVADER_OFFSET if role == "evader" else 0)
+    if roles is None or role not in roles:
+        raise ValueError(f"role must be 'pursuer', 'evader' or one of the game's roles {roles}, got {role!r}")
+    return kind + EVADER_OFFSET * roles.index(role)
 
 
 def stream_for(exploration: int, kind: int) -> int:

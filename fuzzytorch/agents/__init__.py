@@ -33,19 +33,23 @@ class Method:
     builder: Callable[..., Agent] | None
     runner: Callable[[Any, Path], dict] | None = None
     distance_input: bool = False  # its builder takes distance_range= (the role also sees the distance D)
+    observation_inputs: bool = False  # its builder takes inputs= (FuzzyInputs from the game's observation space)
 
 
 METHODS: dict[str, Method] = {}
 
 
 def register_method(name: str, schema: type, builder: Callable[..., Agent] | None,
-                    runner: Callable[[Any, Path], dict] | None = None, distance_input: bool = False) -> None:
+                    runner: Callable[[Any, Path], dict] | None = None, distance_input: bool = False,
+                    observation_inputs: bool = False) -> None:
     """Make ``method=name`` a method: ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
     stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``); ``runner``, if given, trains
     and evaluates a whole run instead of the trainer (``run(cfg, out_dir)`` hands it the validated config);
     ``distance_input``: the builder also takes ``distance_range=`` (``game.distance_input``: the role's actor and
-    critic see the distance ``D`` too)."""
-    METHODS[name] = Method(schema, builder, runner, distance_input)
+    critic see the distance ``D`` too); ``observation_inputs``: the builder also takes ``inputs=``
+    (:class:`~fuzzytorch.agents.inputs.FuzzyInputs` built from the game's observation space: the method serves any
+    game with a one-dimensional action in ``[-a, a]``, ``max_steer=a``)."""
+    METHODS[name] = Method(schema, builder, runner, distance_input, observation_inputs)
 
 
 def make_agent(cfg, **kwargs) -> Agent:
@@ -58,13 +62,13 @@ def make_agent(cfg, **kwargs) -> Agent:
 
 
 register_method("classical", ClassicalConfig, None)
-register_method("qlfis", QLFISConfig, QLFISAgent, distance_input=True)
+register_method("qlfis", QLFISConfig, QLFISAgent, distance_input=True, observation_inputs=True)
 # qlfis_robust: a preset of QLFIS's options (conf/method/qlfis_robust.yaml)
-register_method("qlfis_robust", QLFISConfig, QLFISAgent, distance_input=True)
+register_method("qlfis_robust", QLFISConfig, QLFISAgent, distance_input=True, observation_inputs=True)
 register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
-register_method("facl", FACLConfig, FACLAgent, distance_input=True)
-register_method("rgfacl", RGFACLConfig, RGFACLAgent, distance_input=True)
+register_method("facl", FACLConfig, FACLAgent, distance_input=True, observation_inputs=True)
+register_method("rgfacl", RGFACLConfig, RGFACLAgent, distance_input=True, observation_inputs=True)
 register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=run_sb3)
 register_method("sac", SACConfig, NetworkPolicyAgent, runner=run_sb3)
 

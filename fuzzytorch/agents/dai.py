@@ -170,7 +170,7 @@ class DaiAgent(QLFISAgent):
         super().__init__(cfg, learners, keys, max_steer, episodes, dtype, device, stream)
 
     def _build_critic(self, cfg: DaiConfig, learners: int, max_steer: float, dtype: torch.dtype,
-                      device: torch.device | str, distance_range: None = None) -> QNetwork:
+                      device: torch.device | str, inputs: object = None) -> QNetwork:
         # Dai's network sees its seven fixed features; it is not registered for game.distance_input
         return QNetwork(len(FEATURES), cfg.hidden_units, learners, self._critic_keys, self._critic_stream,
                         cfg.init_std, cfg.activation, dtype, device)

@@ -31,7 +31,8 @@ from torch import Tensor
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice
 from fuzzytorch.agents.base import Agent, State, Transition, prefixed, sub
-from fuzzytorch.agents.qlfis import QLFISConfig, build_fuzzy_actor, episode_schedules
+from fuzzytorch.agents.inputs import FuzzyInputs
+from fuzzytorch.agents.qlfis import QLFISConfig, agent_inputs, build_fuzzy_actor, episode_schedules
 from fuzzytorch.nn import TSK
 from fuzzytorch.optim import td_lambda
 
@@ -63,8 +64,9 @@ class FACLConfig:
         actor_update: "sign" or "linear".
         bootstrap_on_truncation: at the time limit, bootstrap from V(s'); False treats it as terminal (V(s') = 0).
         tune_inputs: also tune both systems' centres and widths.
-        n_mfs, delta_range, delta_dot_range, mf_overlap, initial_consequents: the actor's initial sets and
-            consequents, as in :class:`~fuzzytorch.agents.qlfis.QLFISConfig` (the critic's sets are the same).
+        n_mfs, delta_range, delta_dot_range, mf_overlap, initial_consequents, inputs, ranges: the actor's inputs,
+            initial sets and consequents, as in :class:`~fuzzytorch.agents.qlfis.QLFISConfig` (the critic's inputs
+            and sets are the same).
     """
 
     name: str = "facl"
@@ -83,6 +85,8 @@ class FACLConfig:
     delta_dot_range: float = 2.0
     mf_overlap: float = 0.75
     initial_consequents: float = 0.0
+    inputs: list[str] | None = None
+    ranges: dict[str, list[float]] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         shared = {f.name for f in fields(QLFISConfig)} - {"name"}
@@ -109,8 +113,11 @@ class FACLAgent(Agent):
         max_steer: the role's steering limit (unused: the critic sees no action, and the game clips the actor).
         episodes: the number of episodes, the "Max. Episodes" of the schedules of eqs. (38)–(39).
         stream: the random stream of the exploration noise (differs per role).
-        distance_range: if given, the actor and the critic also see the distance ``D`` (observation index 2), with
-            ``n_mfs`` sets over ``[0, distance_range]`` (:func:`~fuzzytorch.agents.qlfis.distance_sets`).
+        distance_range: if given (and ``inputs`` not), the actor and the critic also see the distance ``D``
+            (observation index 2), with ``n_mfs`` sets over ``[0, distance_range]``
+            (:func:`~fuzzytorch.agents.qlfis.distance_sets`).
+        inputs: the observations both systems see and their initial sets
+            (:func:`~fuzzytorch.agents.inputs.fuzzy_inputs`); default: the two-car game's (δ, δ̇).
 
     Shape:
         - ``act``: observations ``(L, 4)`` -> actions ``(L,)``; ``greedy``: ``(L, *, 4)`` -> ``(L, *)``.
@@ -126,15 +133,16 @@ class FACLAgent(Agent):
 
     def __init__(self, cfg: FACLConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
-                 stream: int = rng.EXPLORATION, distance_range: float | None = None) -> None:
+                 stream: int = rng.EXPLORATION, distance_range: float | None = None,
+                 inputs: FuzzyInputs | None = None) -> None:
         super().__init__(learners)
         self.cfg = cfg
         self.episodes = episodes
         self.stream = stream
-        self.n_inputs = 2 if distance_range is None else 3  # observation[..., :n]: (δ, δ̇) or (δ, δ̇, D)
-        self.actor = build_fuzzy_actor(cfg, learners, dtype, device, distance_range=distance_range)
+        self.observed = agent_inputs(cfg, inputs, distance_range)
+        self.actor = build_fuzzy_actor(cfg, learners, dtype, device, inputs=self.observed)
         self.critic = build_fuzzy_actor(dataclasses.replace(cfg, initial_consequents=0.0), learners, dtype, device,
-                                        output_name="V", distance_range=distance_range)
+                                        output_name="V", inputs=self.observed)
         self.trained = TSK.PARAMETERS if cfg.tune_inputs else ("consequents",)
         zeros = torch.zeros(learners, dtype=dtype, device=device)
         self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners).clone())
@@ -144,8 +152,9 @@ class FACLAgent(Agent):
 
     # ------------------------------------------------------------------ the approximators
     def inputs(self, obs: Tensor) -> Tensor:
-        """What the actor and the critic see of observations ``(…, 4)``: ``(δ, δ̇)``, or ``(δ, δ̇, D)``."""
-        return obs[..., :self.n_inputs]
+        """What the actor and the critic see of observations ``(…, n_obs)``: on the two-car game ``(δ, δ̇)``, or
+        ``(δ, δ̇, D)``."""
+        return self.observed(obs)
 
     def u(self, state: State, obs: Tensor) -> Tensor:
         """The actor's steering ``u(δ, δ̇)`` for observations ``(L, *, 4)``."""

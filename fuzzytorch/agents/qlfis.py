@@ -14,7 +14,7 @@ the TSK layer owns (eqs. (25), (28), (29)); the traces and updates are :func:`fu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor, nn
@@ -22,6 +22,7 @@ from torch import Tensor, nn
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents.base import Agent, State, Transition, prefixed, sub
+from fuzzytorch.agents.inputs import FuzzyInputs, even_sets, fuzzy_inputs
 from fuzzytorch.nn import TSK
 from fuzzytorch.optim import Traces, td_lambda
 
@@ -42,7 +43,12 @@ class QLFISConfig:
         bootstrap_on_truncation: at the 60 s time limit, bootstrap from Q(s', a') (the limit is not a terminal
             state of the game); False treats it as terminal.
         tune_inputs: tune the sets' centres and widths as well as the consequents (the paper tunes both).
-        delta_range, delta_dot_range: initial centres at (−r, 0, r) for δ (rad) and δ̇ (rad/s).
+        delta_range, delta_dot_range: initial centres at (−r, 0, r) for δ (rad) and δ̇ (rad/s) (the two-car game's
+            observations ``delta`` and ``delta_dot``; other games ignore them).
+        inputs: the observations the actor and the critic see, by name (null: the game's default; on the two-car
+            game (δ, δ̇), with ``game.distance_input`` also ``D``).
+        ranges: ``{observation name: [low, high]}``: the span of the initial sets on that input, in place of the
+            observation space's range (e.g. ``method.ranges={velocity: [-0.07, 0.07]}``).
         mf_overlap: initial width σ as a fraction of the spacing between centres (0.75: σ = 0.75 for δ).
         action_mf_overlap: the same for the critic's action input, whose centres span the steering limit.
         initial_consequents: initial value of every consequent (0: the learner knows nothing).
@@ -87,6 +93,8 @@ class QLFISConfig:
     bound_consequents: bool = False
     actor_warmup: int = 0
     symmetry: str = "none"
+    inputs: list[str] | None = None
+    ranges: dict[str, list[float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         p = "method"
@@ -97,6 +105,11 @@ class QLFISConfig:
         check_range(p, "exploration_std", self.exploration_std, 0, None, low_open=True)
         check_choice(p, "exploration_decay", self.exploration_decay, ("none", "inverse_episode"))
         check_range(p, "n_mfs", self.n_mfs, 2, 9)
+        for name, span in dict(self.ranges).items():
+            if len(span) != 2 or not float(span[0]) < float(span[1]):
+                raise ValueError(f"method.ranges.{name} must be [low, high] with low < high, got {list(span)}")
+        if self.inputs is not None and not list(self.inputs):
+            raise ValueError("method.inputs must name at least one observation (or be null: the game's default)")
         check_choice(p, "critic_inputs", self.critic_inputs, ("state_action", "state"))
         for name in ("delta_range", "delta_dot_range", "mf_overlap", "action_mf_overlap"):
             check_range(p, name, getattr(self, name), 0, None, low_open=True)
@@ -108,22 +121,19 @@ class QLFISConfig:
 
 
 def _sets(n_mfs: int, half_range: float, overlap: float) -> tuple[Tensor, Tensor]:
-    centers = torch.linspace(-half_range, half_range, n_mfs, dtype=torch.float64)
-    sigma = overlap * 2 * half_range / (n_mfs - 1)
-    return centers, torch.full((n_mfs,), sigma, dtype=torch.float64)
+    return even_sets(-half_range, half_range, n_mfs, overlap)
 
 
 def distance_sets(n_mfs: int, distance_range: float, overlap: float) -> tuple[Tensor, Tensor]:
     """``n_mfs`` Gaussian sets over the distance ``D`` in ``[0, distance_range]``: centres evenly spaced from 0 to
     ``distance_range`` (near … far), widths as for δ and δ̇ (``overlap`` × the spacing)."""
-    centers = torch.linspace(0.0, distance_range, n_mfs, dtype=torch.float64)
-    return centers, torch.full((n_mfs,), overlap * distance_range / (n_mfs - 1), dtype=torch.float64)
+    return even_sets(0.0, distance_range, n_mfs, overlap)
 
 
 def state_sets(cfg: QLFISConfig, distance_range: float | None = None) -> tuple[list, list, list[str]]:
     """The initial sets of the state inputs, ``(centres, widths, names)`` per input: δ and δ̇, and with
     ``distance_range`` the distance ``D`` (:func:`distance_sets`, §8's future work) — the inputs that the actor
-    and the critic share."""
+    and the critic share on the two-car game when no :class:`~fuzzytorch.agents.inputs.FuzzyInputs` are given."""
     inputs = [("delta", _sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)),
               ("delta_dot", _sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap))]
     if distance_range is not None:
@@ -131,15 +141,46 @@ def state_sets(cfg: QLFISConfig, distance_range: float | None = None) -> tuple[l
     return [c for _, (c, _) in inputs], [s for _, (_, s) in inputs], [name for name, _ in inputs]
 
 
-def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, device: torch.device | str,
-                      output_name: str = "u", distance_range: float | None = None) -> TSK:
-    """The FLC of §5.1: zero-order TSK on (δ, δ̇), ``n_mfs`` sets per input, consequents all ``initial_consequents``;
-    with ``distance_range`` also on the distance ``D`` (:func:`state_sets`), a third input."""
+def paper_inputs(cfg: QLFISConfig, distance_range: float | None = None) -> FuzzyInputs:
+    """The two-car game's inputs when none are given: observations 0, 1 (and 2, ``D``) with :func:`state_sets`;
+    the mirror flips δ and δ̇, not ``D``."""
     centers, sigmas, names = state_sets(cfg, distance_range)
+    return FuzzyInputs(tuple(names), tuple(range(len(names))), torch.stack(centers), torch.stack(sigmas),
+                       mirrored=(True, True, False)[:len(names)])
+
+
+def configured_inputs(cfg: QLFISConfig, space, names: tuple[str, ...], mirrored: tuple[bool, ...] | None
+                      ) -> FuzzyInputs:
+    """The inputs of a fuzzy method on a game's observation ``space``: the observations ``cfg.inputs`` (default:
+    ``names``, the game's choice), ``cfg.n_mfs`` sets on each over the space's ranges, or ``cfg.ranges`` (and, on
+    the two-car game, ``delta_range``/``delta_dot_range``), widths ``cfg.mf_overlap`` × the spacing."""
+    legacy = {"delta": cfg.delta_range, "delta_dot": cfg.delta_dot_range}
+    ranges = {name: (-r, r) for name, r in legacy.items() if name in space.names}
+    ranges.update({name: tuple(span) for name, span in cfg.ranges.items()})
+    chosen = tuple(cfg.inputs) if cfg.inputs is not None else names
+    return fuzzy_inputs(space, chosen, cfg.n_mfs, cfg.mf_overlap, ranges, mirrored)
+
+
+def agent_inputs(cfg: QLFISConfig, inputs: FuzzyInputs | None, distance_range: float | None) -> FuzzyInputs:
+    """``inputs``, or the two-car game's (:func:`paper_inputs`); a mirror-symmetric method needs the flags."""
+    inputs = paper_inputs(cfg, distance_range) if inputs is None else inputs
+    if getattr(cfg, "symmetry", "none") != "none" and inputs.mirrored is None:
+        raise ValueError(f"method.symmetry={cfg.symmetry} needs a game with a mirror symmetry; this game has none: "
+                         "set method.symmetry=none")
+    return inputs
+
+
+def build_fuzzy_actor(cfg: QLFISConfig, learners: int, dtype: torch.dtype, device: torch.device | str,
+                      output_name: str = "u", distance_range: float | None = None,
+                      inputs: FuzzyInputs | None = None) -> TSK:
+    """The FLC of §5.1: zero-order TSK on ``inputs`` (default: (δ, δ̇), with ``distance_range`` also the distance
+    ``D``, :func:`paper_inputs`), ``n_mfs`` sets per input, consequents all ``initial_consequents``."""
+    inputs = paper_inputs(cfg, distance_range) if inputs is None else inputs
+    n = len(inputs.names)
     return TSK(
-        len(names), 1, cfg.n_mfs, learners=learners, centers=torch.stack(centers), sigmas=torch.stack(sigmas),
-        consequents=torch.full((cfg.n_mfs ** len(names), 1), cfg.initial_consequents, dtype=torch.float64),
-        input_names=names, output_names=[output_name], dtype=dtype, device=device,
+        n, 1, cfg.n_mfs, learners=learners, centers=inputs.centers, sigmas=inputs.sigmas,
+        consequents=torch.full((cfg.n_mfs ** n, 1), cfg.initial_consequents, dtype=torch.float64),
+        input_names=list(inputs.names), output_names=[output_name], dtype=dtype, device=device,
     )
 
 
@@ -197,29 +238,35 @@ class QLFISAgent(Agent):
         cfg: hyper-parameters.
         learners: number of learners ``L``.
         keys: per-learner random keys ``(L,)`` (:func:`fuzzytorch.rng.learner_keys`).
-        max_steer: the role's steering limit (the critic's action sets span it).
+        max_steer: the role's action bound: actions in ``[-max_steer, max_steer]`` (the critic's action sets span it).
         episodes: the "Max. Episodes" of eqs. (38)–(39); from that episode on, η and ξ keep their end values.
         stream: the random stream of the exploration noise (differs per role).
-        distance_range: if given, the actor and the critic also see the distance ``D`` (observation index 2), with
-            ``n_mfs`` sets over ``[0, distance_range]`` (:func:`distance_sets`): §8's "position as an input".
+        distance_range: if given (and ``inputs`` not), the actor and the critic also see the distance ``D``
+            (observation index 2), with ``n_mfs`` sets over ``[0, distance_range]`` (:func:`distance_sets`): §8's
+            "position as an input".
+        inputs: the observations the actor and the critic see and their initial sets
+            (:func:`~fuzzytorch.agents.inputs.fuzzy_inputs` of the game's observation space); default: the
+            two-car game's (δ, δ̇) with the paper's sets (:func:`paper_inputs`).
     """
 
     learns = True
 
     def __init__(self, cfg: QLFISConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
-                 stream: int = rng.EXPLORATION, distance_range: float | None = None) -> None:
+                 stream: int = rng.EXPLORATION, distance_range: float | None = None,
+                 inputs: FuzzyInputs | None = None) -> None:
         super().__init__(learners)
         self.cfg = cfg
         self.episodes = episodes
         self.stream = stream
         self.max_steer = max_steer
-        self.n_inputs = 2 if distance_range is None else 3  # observation[..., :n]: (δ, δ̇) or (δ, δ̇, D)
-        self.actor = build_fuzzy_actor(cfg, learners, dtype, device, distance_range=distance_range)
-        self.critic = self._build_critic(cfg, learners, max_steer, dtype, device, distance_range)
-        # which inputs the mirror (δ, δ̇, a) → (−δ, −δ̇, −a) flips: all but the distance D (input 2 when seen)
-        self.actor_mirror = tuple(i != 2 or self.n_inputs == 2 for i in range(self.actor.in_features))
-        self.critic_mirror = tuple(i != 2 or self.n_inputs == 2 for i in range(self.critic.in_features))
+        self.inputs = agent_inputs(cfg, inputs, distance_range)
+        self.actor = build_fuzzy_actor(cfg, learners, dtype, device, inputs=self.inputs)
+        self.critic = self._build_critic(cfg, learners, max_steer, dtype, device, self.inputs)
+        # which inputs the mirror (s, a) → (−s, −a) flips: the game's flags (δ, δ̇ but not D), and the action
+        mirrored = self.inputs.mirrored or (False,) * len(self.inputs.names)
+        self.actor_mirror = mirrored
+        self.critic_mirror = mirrored + (True,) * (self.critic.in_features - len(mirrored))
         self.actor_trained = TSK.PARAMETERS if cfg.tune_inputs else ("consequents",)
         self.critic_trained = self._critic_trained()
         self.critic_trace = Traces((k, p) for k, p in self.critic.named_parameters() if k in self.critic_trained)
@@ -240,8 +287,8 @@ class QLFISAgent(Agent):
 
     @staticmethod
     def _build_critic(cfg: QLFISConfig, learners: int, max_steer: float, dtype: torch.dtype,
-                      device: torch.device | str, distance_range: float | None = None) -> nn.Module:
-        centers, sigmas, names = state_sets(cfg, distance_range)
+                      device: torch.device | str, inputs: FuzzyInputs) -> nn.Module:
+        centers, sigmas, names = list(inputs.centers), list(inputs.sigmas), list(inputs.names)
         if cfg.critic_inputs == "state_action":
             c_u, s_u = _sets(cfg.n_mfs, max_steer, cfg.action_mf_overlap)
             centers.append(c_u)
@@ -253,7 +300,7 @@ class QLFISAgent(Agent):
     # ------------------------------------------------------------------ the approximators
     def critic_input(self, obs: Tensor, action: Tensor) -> Tensor:
         """What the critic sees: (δ, δ̇, a) (``critic_inputs="state_action"``) or (δ, δ̇); D after δ̇ if seen."""
-        x = obs[..., :self.n_inputs]
+        x = self.inputs(obs)
         if self.cfg.critic_inputs == "state_action":
             x = torch.cat([x, action.unsqueeze(-1)], dim=-1)
         return x
@@ -261,14 +308,14 @@ class QLFISAgent(Agent):
     def u(self, state: State, obs: Tensor) -> Tensor:
         """The FLC's steering ``u = FLC(δ, δ̇)``, eq. (33), for observations ``(L, *, 4)`` (squashed to the steering
         limit with ``actor_output="tanh"``)."""
-        return self._squash(self.actor.output(obs[..., :self.n_inputs], sub(state, "actor")).squeeze(-1))
+        return self._squash(self.actor.output(self.inputs(obs), sub(state, "actor")).squeeze(-1))
 
     def _squash(self, y: Tensor) -> Tensor:
         return self.max_steer * torch.tanh(y / self.max_steer) if self.cfg.actor_output == "tanh" else y
 
     def actor_output_and_gradients(self, state: State, obs: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
         """``u`` ``(L,)`` and ``∂u/∂φ`` of the actor's parameters (eqs. (25), (28), (29), through the squashing)."""
-        y, dy = self.actor.output_and_gradients(obs[..., :self.n_inputs], sub(state, "actor"))
+        y, dy = self.actor.output_and_gradients(self.inputs(obs), sub(state, "actor"))
         if self.cfg.actor_output != "tanh":
             return y, dy
         u = self._squash(y)

@@ -215,7 +215,7 @@ class _Report:
                 starts = ref.run.starts
                 times, paths = play(trainer, pairing, starts)
                 c_times, c_paths = play(trainer, CLASSICAL, starts)
-                game = trainer.game
+                game = trainer.game.rules
                 steps = game_steps(times, game.max_steps, game.time_step)[ref.index]
                 c_steps = game_steps(c_times, game.max_steps, game.time_step)
                 learned = type(paths)(paths.pursuer[ref.index], paths.evader[ref.index])

@@ -88,7 +88,7 @@ def evader_games(run: RunSummary, checkpoints: Checkpoints) -> EvaderGames | Non
     radius = float(game_cfg.get("distance_range") or 2 * trainer.game.turn_distance)
     starts = run.starts
     times, paths = play(trainer, ("classical", "learned"), starts)
-    game = trainer.game
+    game = trainer.game.rules
     pursuer, los_evader = classical_policies(game)
     turning_evader = ClassicalEvader(case=2, max_steer=game.evader_max_steer, turn_distance=game.turn_distance)
     classical_paths, classical_times = {}, {}

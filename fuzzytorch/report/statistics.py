@@ -90,7 +90,7 @@ def play(trainer: Any, pairing: Pairing, starts: Sequence[Start]) -> tuple[list,
 
     For the classical pair the batch has no learner dimension (``[S]`` and paths ``(S, n + 1, 2)``).
     """
-    game = trainer.game
+    game = trainer.game.rules
     pursuer, evader = classical_policies(game)
     if pairing[0] == "learned":
         pursuer = trainer.agents["pursuer"].policy()
@@ -126,7 +126,7 @@ def mean_path_distance(learned: torch.Tensor | np.ndarray, classical: torch.Tens
 
 def path_distances(trainer: Any, pairing: Pairing, starts: Sequence[Start]) -> dict[str, np.ndarray]:
     """For each learned car of ``pairing``, the distance ``(L, S)`` between its path and the classical path."""
-    game = trainer.game
+    game = trainer.game.rules
     times, paths = play(trainer, pairing, starts)
     classical_times_, classical_paths = play(trainer, CLASSICAL, starts)
     steps = game_steps(times, game.max_steps, game.time_step)

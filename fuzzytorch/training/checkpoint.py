@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from fuzzytorch.training.config import Config, config_from_dict, to_config
+from fuzzytorch.training.config import Config, config_from_dict, game_schema, to_config
 
 if TYPE_CHECKING:
     from fuzzytorch.training.loop import Trainer
@@ -240,6 +240,7 @@ def resume_config(checkpoint: str | os.PathLike, overrides: Mapping[str, Any] | 
     data["resume"] = str(checkpoint)
     conf = OmegaConf.structured(Config)
     conf.method = OmegaConf.structured(METHODS[data["method"]["name"]].schema)
+    conf.game = OmegaConf.structured(game_schema(data["game"].get("name")))
     conf = OmegaConf.merge(conf, data)
     for key, value in (overrides or {}).items():
         if key in ("game", "method"):

@@ -17,7 +17,9 @@ from omegaconf import MISSING
 from fuzzytorch import paper
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents import METHODS, QLFISConfig
-from fuzzytorch.games import PursuitEvasion
+from fuzzytorch.games import PursuitEvasion, classical_policies
+from fuzzytorch.games.two_cars import TwoCarGame
+from fuzzytorch.training.game_configs import GAMES
 
 
 @dataclass
@@ -65,12 +67,34 @@ class GameConfig:
         check_range("game", "distance_range", self.distance_range, 0, None, low_open=True)
 
     def build(self) -> PursuitEvasion:
+        """The game's rules."""
         fields = {f.name for f in dataclasses.fields(PursuitEvasion)}
         return PursuitEvasion(**{k: v for k, v in dataclasses.asdict(self).items() if k in fields})
 
     @property
     def learning_roles(self) -> tuple[str, ...]:
         return ("pursuer", "evader") if self.learners == "both" else (self.learners,)
+
+    # What the trainer asks of every game's configuration (see also GymnasiumGameConfig):
+    def protocol_game(self, cfg: Config, dtype: Any) -> TwoCarGame:
+        """The game of the protocol that the trainer plays: the rules, with the evader's training starts."""
+        from fuzzytorch.training.scoring import training_starts
+
+        train = cfg.train
+        return TwoCarGame(self.build(), tuple(map(tuple, training_starts(train.start_grid, train.start_extent))),
+                          dtype, tuple(self.distance_input), self.distance_range)
+
+    def strategies(self, game: TwoCarGame) -> dict[str, Any]:
+        """The policies of the roles that do not learn: the classical pursuer and evader."""
+        return dict(zip(game.roles, classical_policies(game.rules), strict=True))
+
+    def scoring(self, cfg: Config, game: TwoCarGame, strategies: dict[str, Any], dtype: Any, device: Any) -> Any:
+        """How the periodic evaluation scores a controller: capture times from the selection starts."""
+        from fuzzytorch.training.scoring import CaptureScoring, default_select_positions
+
+        positions = cfg.eval.select_positions or default_select_positions(cfg.train.start_grid,
+                                                                           cfg.train.start_extent)
+        return CaptureScoring(game, positions, cfg.learners, dtype, device)
 
 
 @dataclass
@@ -120,9 +144,16 @@ class EvalConfig:
     every: int = 25
     positions: list[Any] | None = None  # [[x, y], ...]; checked and converted to floats below
     select_positions: list[Any] | None = None
+    # Games other than the two cars: the periodic evaluation's fixed starts of the game (mean greedy return), and
+    # the episodes of Gymnasium's own env (seeds 10_000 + i) that score each final controller (results.json's
+    # final_returns; 0: none)
+    select_starts: int = 10
+    final_episodes: int = 100
 
     def __post_init__(self) -> None:
         check_range("eval", "every", self.every, 0, None)
+        check_range("eval", "select_starts", self.select_starts, 1, None)
+        check_range("eval", "final_episodes", self.final_episodes, 0, None)
         for key in ("positions", "select_positions"):
             value = getattr(self, key)
             if value is None:
@@ -163,7 +194,7 @@ class LogConfig:
 class Config:
     """The whole run: ``python train.py game=case2 method=qlfis learners=32 seed=0``."""
 
-    game: GameConfig = field(default_factory=GameConfig)
+    game: Any = MISSING  # GameConfig (the two cars) or a schema of GAMES (training/game_configs.py): `game=…`
     method: Any = MISSING  # a schema of fuzzytorch.agents.METHODS, chosen by the `method` config group
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -177,12 +208,14 @@ class Config:
     def __post_init__(self) -> None:
         if self.method is MISSING or self.method == MISSING:  # built in code without a method: QLFIS
             self.method = QLFISConfig()
+        if self.game is MISSING or self.game == MISSING:  # built in code without a game: case 1
+            self.game = GameConfig()
         check_range("", "learners", self.learners, 1, 1 << 20)
         check_range("", "seed", self.seed, 0, (1 << 31) - 1)
         check_choice("", "dtype", self.dtype, ("float32", "float64"))
         for k in self.log.learners:
             check_range("log", "learners", k, 0, self.learners - 1)
-        if self.game.distance_input and not METHODS[self.method.name].distance_input:
+        if getattr(self.game, "distance_input", None) and not METHODS[self.method.name].distance_input:
             able = sorted(k for k, m in METHODS.items() if m.distance_input)
             raise ValueError(f"game.distance_input={self.game.distance_input} needs a method whose actor can take "
                              f"the distance as an input, one of {able}; got method={self.method.name}")
@@ -194,7 +227,10 @@ class Config:
             if not torch.cuda.is_available():
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
         self._check_finite()
-        self._check_starts()
+        if isinstance(self.game, GameConfig):
+            self._check_starts()
+        else:
+            self.game.check_method(self.method)
 
     def _check_finite(self) -> None:
         """Every float setting of every section is finite (keys without a range too, e.g. ``initial_consequents``)."""
@@ -218,10 +254,18 @@ class Config:
                                      f"pursuer's start ({px:g}, {py:g}), got [{x:g}, {y:g}]")
 
     def evaluation_positions(self) -> list[list[float]]:
-        """The reported evaluation starts: ``eval.positions``, or the paper's four for the case (Tables II, IV)."""
+        """The reported evaluation starts of the two-car game: ``eval.positions``, or the paper's four for the case
+        (Tables II, IV); none for other games."""
         if self.eval.positions is not None:
             return self.eval.positions
+        if not isinstance(self.game, GameConfig):
+            return []
         return [list(start) for start in paper.EVALUATION_STARTS[self.game.case]]
+
+
+def game_schema(name: str | None) -> type:
+    """The schema of the game configuration named ``name`` (the two-car :class:`GameConfig` for any other name)."""
+    return GAMES.get(name, GameConfig)
 
 
 def register_configs() -> None:
@@ -231,6 +275,8 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
     cs.store(group="game", name="base_game", node=GameConfig)
+    for name, schema in GAMES.items():
+        cs.store(group="game", name=f"base_{name}", node=schema)
     for name, method in METHODS.items():
         cs.store(group="method", name=f"base_{name}", node=method.schema)
 
@@ -263,7 +309,8 @@ def to_config(cfg: Any) -> Config:
     obj = OmegaConf.to_object(cfg)
     if isinstance(obj, dict):  # composed without the schema (e.g. a bare yaml): build the dataclasses here
         method = METHODS[obj["method"]["name"]].schema(**obj["method"])
-        obj = Config(game=GameConfig(**obj["game"]), method=method, train=TrainConfig(**obj.get("train", {})),
+        game = game_schema(obj["game"].get("name"))(**obj["game"])
+        obj = Config(game=game, method=method, train=TrainConfig(**obj.get("train", {})),
                      eval=EvalConfig(**obj.get("eval", {})), log=LogConfig(**obj.get("log", {})),
                      **{k: v for k, v in obj.items() if k not in ("game", "method", "train", "eval", "log")})
     return obj
@@ -271,8 +318,10 @@ def to_config(cfg: Any) -> Config:
 
 def config_from_dict(data: dict) -> Config:
     """Rebuild a :class:`Config` from ``dataclasses.asdict(config)`` (as stored in checkpoints)."""
-    sections = {"game": GameConfig, "train": TrainConfig, "eval": EvalConfig, "log": LogConfig}
-    kwargs = {k: v for k, v in data.items() if k not in (*sections, "method")}
+    sections = {"train": TrainConfig, "eval": EvalConfig, "log": LogConfig}
+    kwargs = {k: v for k, v in data.items() if k not in (*sections, "method", "game")}
     kwargs.update({k: cls(**data[k]) for k, cls in sections.items() if k in data})
+    if "game" in data:
+        kwargs["game"] = game_schema(data["game"].get("name"))(**data["game"])
     method = data["method"]
     return Config(method=METHODS[method["name"]].schema(**method), **kwargs)

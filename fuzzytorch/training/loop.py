@@ -11,22 +11,28 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from fuzzytorch import rng
-from fuzzytorch.agents import make_agent
+from fuzzytorch.agents import METHODS, make_agent
 from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
-from fuzzytorch.games import PursuitEvasion, capture_times, classical_policies
+from fuzzytorch.agents.qlfis import configured_inputs
+from fuzzytorch.games.protocol import Box, select
 from fuzzytorch.training.config import Config
 from fuzzytorch.training.engine import Engine, write_into
-from fuzzytorch.training.tick import ROLES, Tick, TickState
+from fuzzytorch.training.scoring import default_select_positions, selection_scores, training_starts
+from fuzzytorch.training.tick import Tick, TickState
+from fuzzytorch.training.trainer_state import Divergence, load_trainer_state, trainer_state_dict
 
 log = logging.getLogger("fuzzytorch")
+
+# (training_starts, default_select_positions and selection_scores live in training/scoring.py; importable here too)
+__all__ = ["AllLearnersDiverged", "Trainer", "TrainingInterrupted", "build_agent", "default_select_positions",
+           "estimate_memory", "selection_scores", "training_starts"]
 
 
 class AllLearnersDiverged(RuntimeError):
@@ -38,43 +44,35 @@ class TrainingInterrupted(KeyboardInterrupt):
     ticks: the trainer's state is whole (mid-episode), so a checkpoint of it resumes exactly."""
 
 
-def training_starts(grid: int, extent: float) -> list[list[float]]:
-    """Centres of a ``grid × grid`` grid over ``[-extent, extent]²`` (64 starts by default, §6)."""
-    spacing = 2 * extent / grid
-    coords = [-extent + spacing * (i + 0.5) for i in range(grid)]
-    return [[x, y] for x in coords for y in coords]
-
-
-def default_select_positions(grid: int, extent: float) -> list[list[float]]:
-    """16 training starts for choosing each learner's best controller: the corners and centre rows of the grid
-    (with the default grid, x and y in {±1.25, ±8.75}: near, side-on and far starts in every direction)."""
-    starts = training_starts(grid, extent)
-    if grid < 4:
-        return starts
-    picks = sorted({0, grid // 2 - 1, grid // 2, grid - 1})
-    return [starts[i * grid + j] for i in picks for j in picks]
-
-
-def selection_scores(game: PursuitEvasion, times: list[list[float | None]], role: str) -> np.ndarray:
-    """Each learner's score ``(L,)`` from its capture times ``[L][S]`` against the classical opponent on the
-    selection starts: the mean capture time (lower is better for the pursuer; the evader's score is its negative),
-    a game without capture counting as twice the time limit."""
-    limit = 2 * game.max_steps * game.time_step
-    values = np.array([[limit if t is None else t for t in row] for row in times]).mean(1)
-    return values if role == "pursuer" else -values
-
-
-def build_agent(cfg: Config, role: str, game: PursuitEvasion, keys: Tensor, dtype: torch.dtype) -> Agent:
-    """The agent that plays ``role``: the method's learner if the role learns, else the classical strategy."""
-    pursuer, evader = classical_policies(game)
-    classical = ClassicalAgent(pursuer if role == "pursuer" else evader, cfg.learners)
+def build_agent(cfg: Config, role: str, game, keys: Tensor, dtype: torch.dtype, strategies: dict | None = None
+                ) -> Agent:
+    """The agent that plays ``role`` of ``game`` (a game of the protocol): the method's learner if the role learns,
+    else the game's strategy for it (``cfg.game.strategies``).  A fuzzy method's inputs come from the role's
+    observation space (:func:`~fuzzytorch.agents.qlfis.configured_inputs`), its action bound from the action space."""
+    strategies = cfg.game.strategies(game) if strategies is None else strategies
     if cfg.method.name == "classical" or role not in cfg.game.learning_roles:
-        return classical
-    max_steer = game.pursuer_max_steer if role == "pursuer" else game.evader_max_steer
+        if role not in strategies:
+            raise ValueError(f"the role {role!r} of game={cfg.game.name} has no strategy to play it: it must learn")
+        return ClassicalAgent(strategies[role], cfg.learners)
+    bound = action_bound(game.action_space(role), role)
     schedule = cfg.train.schedule_episodes or cfg.train.episodes  # "Max. Episodes" of eqs. (38)-(39)
-    extra = {"distance_range": cfg.game.distance_range} if role in cfg.game.distance_input else {}
-    return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=max_steer,
-                      episodes=schedule, dtype=dtype, device=cfg.device, stream=rng.role_stream(role), **extra)
+    extra = {}
+    if METHODS[cfg.method.name].observation_inputs:
+        space = game.observation_space(role)
+        names = game.agent_inputs(role) if hasattr(game, "agent_inputs") else space.names
+        mirrored = game.mirrored(role) if hasattr(game, "mirrored") else None
+        extra["inputs"] = configured_inputs(cfg.method, space, names, mirrored)
+    stream = rng.role_stream(role, roles=tuple(game.roles))
+    return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=bound,
+                      episodes=schedule, dtype=dtype, device=cfg.device, stream=stream, **extra)
+
+
+def action_bound(space, role: str) -> float:
+    """The bound ``a`` of a symmetric one-dimensional continuous action ``[-a, a]`` (a steering limit, a torque)."""
+    if not isinstance(space, Box) or len(space.names) != 1 or space.low[0] != -space.high[0]:
+        raise ValueError(f"the fuzzy actor-critics need a one-dimensional action [-a, a]; the role {role!r} has "
+                         f"{space}")
+    return float(space.high[0])
 
 
 # Copies of every agent's state that a trainer holds at its peak: the state, the last finite one, the best
@@ -90,23 +88,13 @@ def estimate_memory(cfg: Config) -> int:
     import dataclasses
 
     one = dataclasses.replace(cfg, learners=1, log=dataclasses.replace(cfg.log, learners=[]))
-    game, keys, dtype = cfg.game.build(), rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
-    state = sum(t.numel() * t.element_size() for role in ROLES
+    keys, dtype = rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
+    game = cfg.game.protocol_game(one, dtype)
+    state = sum(t.numel() * t.element_size() for role in game.roles
                 for t in build_agent(one, role, game, keys, dtype).state().values())
     game_and_counters = 32 * 8
     per_learner = 2 * RECORD_BYTES * cfg.train.episodes + STATE_COPIES * state + game_and_counters
     return per_learner * cfg.learners
-
-
-@dataclass
-class Divergence:
-    learner: int
-    episode: int
-    role: str
-    parameters: list[str]
-
-    def as_dict(self) -> dict:
-        return {"learner": self.learner, "episode": self.episode, "role": self.role, "parameters": self.parameters}
 
 
 class Trainer:
@@ -116,23 +104,23 @@ class Trainer:
         self.cfg = cfg
         self.dtype = getattr(torch, cfg.dtype)
         self.device = torch.device(cfg.device)
-        self.game = cfg.game.build()
+        self.game = cfg.game.protocol_game(cfg, self.dtype)  # a game of the protocol
+        self.roles = tuple(self.game.roles)
         L, E = cfg.learners, cfg.train.episodes
         self.L, self.E = L, E
         self.keys = rng.learner_keys(cfg.seed, L).to(self.device)
-        self.starts = torch.tensor(training_starts(cfg.train.start_grid, cfg.train.start_extent),
-                                   dtype=self.dtype, device=self.device)
-        self.select_positions = cfg.eval.select_positions or default_select_positions(cfg.train.start_grid,
-                                                                                        cfg.train.start_extent)
-        self.agents = {role: build_agent(cfg, role, self.game, self.keys, self.dtype) for role in ROLES}
-        self.learning = [role for role in ROLES if self.agents[role].learns]
+        self.strategies = cfg.game.strategies(self.game)  # the roles that do not learn
+        self.agents = {role: build_agent(cfg, role, self.game, self.keys, self.dtype, self.strategies)
+                       for role in self.roles}
+        self.learning = [role for role in self.roles if self.agents[role].learns]
+        self.scoring = cfg.game.scoring(cfg, self.game, self.strategies, self.dtype, self.device)
 
         # Per-learner counters.  episode: the episode being played (1-based); steps: ticks played in total.
         self.episode = torch.ones(L, dtype=torch.int64, device=self.device)
         self.steps = torch.zeros(L, dtype=torch.int64, device=self.device)
         self.frozen = torch.zeros(L, dtype=torch.bool, device=self.device)  # diverged
         self.paused = torch.zeros(L, dtype=torch.bool, device=self.device)  # stopped at an episode end
-        self.state = self.game.initial_state(self._starts_for(self.episode))
+        self.state = self.game.reset(self.keys, self.episode)
         self.episode_return = torch.zeros(L, dtype=self.dtype, device=self.device)
         self.episode_td = torch.zeros(L, dtype=self.dtype, device=self.device)
 
@@ -145,9 +133,9 @@ class Trainer:
         # What the agents track per episode (agent.episode_statistics, per tick: e.g. the share of clipped
         # actions), role -> name -> (L, E); and, for the learners of `log.learners`, their controller at the end of
         # each of their episodes, role -> parameter -> (len(watched), E, …).
-        self.agent_stats: dict[str, dict[str, np.ndarray]] = {role: {} for role in ROLES}
+        self.agent_stats: dict[str, dict[str, np.ndarray]] = {role: {} for role in self.roles}
         self.watched = list(cfg.log.learners)
-        self.watched_controllers: dict[str, dict[str, np.ndarray]] = {role: {} for role in ROLES}
+        self.watched_controllers: dict[str, dict[str, np.ndarray]] = {role: {} for role in self.roles}
 
         # Best controller per learner and role, chosen by greedy evaluation every `eval.every` episodes.
         self.best_score = {role: np.full(L, np.inf) for role in self.learning}
@@ -164,9 +152,10 @@ class Trainer:
         self.stop_requested = False  # pause every learner at its next episode end
         self.abort_requested = False  # stop after the current chunk of ticks (TrainingInterrupted)
         self.callbacks: list = []  # called as cb(trainer, episode) when every learner has finished `episode`
-        # The return logged is the pursuer's (eq. (37)) unless only the evader learns.
-        self.return_sign = -1.0 if self.learning == ["evader"] else 1.0
-        self.tick_function = Tick(self.game, self.agents, self.return_sign)
+        # The return logged is the first learning role's (on the two-car game the pursuer's, eq. (37), unless only
+        # the evader learns).
+        self.return_role = self.learning[0] if self.learning else self.roles[0]
+        self.tick_function = Tick(self.game, self.agents, return_role=self.return_role)
         self.engine = self._engine(done=0)
         for role in self.learning:
             self._begin_episodes(role, torch.ones(L, dtype=torch.bool, device=self.device))
@@ -175,12 +164,14 @@ class Trainer:
     def _engine(self, done: int) -> Engine:
         """The engine for the episodes left after ``done`` (its automatic compile decision weighs that work)."""
         left = max((self.cfg.train.stop_after or self.E) - done, 0) * self.game.max_steps  # ticks, at most
+        if not getattr(self.game, "pure", True):  # a game with side effects (a Gymnasium env): eager, a tick a call
+            return Engine(self.tick_function, self.L, 1, compile=False)
         return Engine(self.tick_function, self.L, self.cfg.train.chunk, self.cfg.train.compile, work_ticks=left)
 
     def _starts_for(self, episode: Tensor) -> Tensor:
-        """Each learner's evader start for ``episode``: drawn from the 64 training starts by its own key."""
-        index = rng.randint(self.keys, rng.EVADER_START, episode, self.starts.shape[0])
-        return self.starts[index]
+        """The two-car game: each learner's evader start for ``episode`` (drawn from the 64 training starts by its
+        own key; :meth:`~fuzzytorch.games.two_cars.TwoCarGame.start_positions`)."""
+        return self.game.start_positions(self.keys, episode)
 
     @property
     def finished(self) -> Tensor:
@@ -329,7 +320,7 @@ class Trainer:
 
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask``."""
-        self.state = self.game.reset(self.state, mask, self._starts_for(self.episode))
+        self.state = select(mask, self.game.reset(self.keys, self.episode), self.state)
         for role in self.learning:
             self._begin_episodes(role, mask)
             for name, value in self.agents[role].state().items():
@@ -398,14 +389,14 @@ class Trainer:
     def _evaluate_round(self, r: int, slot: dict) -> None:
         start = time.perf_counter()
         mask = slot["submitted"].cpu().numpy()
-        # Besides the scores: each learner's capture times from every selection start (NaN: no capture) and its
-        # own environment steps at the snapshot, and the training wall time so far (learning-speed curves).
+        # Besides the scores: the values behind them per selection start (two-car: capture times, NaN without
+        # capture; other games: returns) and each learner's own environment steps at the snapshot, and the training
+        # wall time so far (learning-speed curves).
         record = {"episode": r * self.cfg.eval.every, "learning_time_s": self.learning_time,
                   "steps": np.where(mask, slot["steps"].cpu().numpy(), -1).astype(float)}
         for role in self.learning:
-            times = self.selection_times(role, slot["actor"][role])
-            scores = selection_scores(self.game, times, role)
-            record[f"{role}_times"] = np.where(mask[:, None], np.array(times, dtype=float), np.nan)
+            scores, values = self.scoring.score(role, self.agents[role].policy(slot["actor"][role]))
+            record.update({key: np.where(mask[:, None], value, np.nan) for key, value in values.items()})
             better = mask & (scores < self.best_score[role])
             self.best_score[role] = np.where(better, scores, self.best_score[role])
             self.best_episode[role] = np.where(better, r * self.cfg.eval.every, self.best_episode[role])
@@ -418,25 +409,16 @@ class Trainer:
         for cb in self.callbacks:
             getattr(cb, "on_evaluation", lambda *a: None)(self, record)
 
-    def selection_times(self, role: str, controller: dict[str, Tensor]) -> list[list[float | None]]:
-        """Capture times ``[L][S]`` of ``controller`` playing ``role`` against the classical opponent from the
-        selection starts (``None``: no capture)."""
-        return self.evaluate(role_policies={role: self.agents[role].policy(controller)},
-                             positions=self.select_positions)
-
     def selection_scores(self, role: str, controller: dict[str, Tensor]) -> np.ndarray:
-        """Mean capture time against the classical opponent on the selection starts (lower is better for the
-        pursuer; the evader's score is its negative).  A game without capture counts as twice the time limit."""
-        return selection_scores(self.game, self.selection_times(role, controller), role)
+        """The score of ``controller`` playing ``role`` (lower is better; :attr:`scoring`): on the two-car game the
+        mean capture time against the classical opponent on the selection starts (the evader's score is its
+        negative; a game without capture counts as twice the time limit)."""
+        return self.scoring.score(role, self.agents[role].policy(controller))[0]
 
-    # ------------------------------------------------------------------ evaluation
     def evaluate(self, role_policies: dict, positions: list[list[float]]) -> list[list[float | None]]:
-        """Capture times ``[L][S]`` with the given learned policies (others classical) from ``positions``."""
-        pursuer, evader = classical_policies(self.game)
-        p = role_policies.get("pursuer", pursuer)
-        e = role_policies.get("evader", evader)
-        starts = torch.tensor(positions, dtype=self.dtype, device=self.device)
-        return capture_times(self.game, p, e, starts, learners=self.L)
+        """The two-car game: capture times ``[L][S]`` with the given learned policies (others classical) from
+        ``positions``."""
+        return self.scoring.evaluate(role_policies, positions)
 
     def _episodes_completed(self) -> None:
         done = self.completed_episodes()
@@ -451,7 +433,8 @@ class Trainer:
         col = episode - 1
         steps = self.capture_step[:, col]
         return {
-            "capture_time": np.where(steps >= 0, steps * self.game.time_step, np.nan),
+            # the time to the game's end by termination (capture): in seconds, or in ticks for a game without T
+            "capture_time": np.where(steps >= 0, steps * getattr(self.game, "time_step", 1.0), np.nan),
             "captured": (steps >= 0).astype(float),
             "return": self.returns[:, col],
             "td_error": self.td_abs[:, col],
@@ -464,76 +447,10 @@ class Trainer:
 
     def state_dict(self) -> dict:
         """Everything needed to resume exactly (agents, games, counters, records, best controllers)."""
-        return {
-            "agents": {role: agent.state_dict() for role, agent in self.agents.items()},
-            "game_state": {k: v.clone() for k, v in self.state._asdict().items()},
-            "counters": {"episode": self.episode.clone(), "steps": self.steps.clone(),
-                         "frozen": self.frozen.clone(), "paused": self.paused.clone(),
-                         "episode_return": self.episode_return.clone(), "episode_td": self.episode_td.clone()},
-            "records": {"capture_step": torch.from_numpy(self.capture_step.copy()),
-                        "returns": torch.from_numpy(self.returns.copy()),
-                        "td_abs": torch.from_numpy(self.td_abs.copy()),
-                        "lengths": torch.from_numpy(self.lengths.copy()),
-                        "agent_stats": {role: {k: torch.from_numpy(v.copy()) for k, v in stats.items()}
-                                        for role, stats in self.agent_stats.items()},
-                        "watched": {role: {k: torch.from_numpy(v.copy()) for k, v in c.items()}
-                                    for role, c in self.watched_controllers.items()}},
-            "best": {role: {"score": torch.from_numpy(self.best_score[role].copy()),
-                            "episode": torch.from_numpy(self.best_episode[role].copy()),
-                            "actor": {k: v.clone() for k, v in self.best_actor[role].items()}}
-                     for role in self.learning},
-            "last_good": self.last_good,
-            "pending": self.pending,
-            "eval_history": [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in rec.items()}
-                             for rec in self.eval_history],
-            "divergences": [d.as_dict() for d in self.divergences],
-            "time": {"learning": self.learning_time, "eval": self.eval_time, "compile": self.compile_time},
-            "logged_upto": self.logged_upto,
-            "rng": {"torch": torch.get_rng_state(), "keys": self.keys.clone()},
-        }
+        return trainer_state_dict(self)
 
     def load_state_dict(self, state: dict) -> None:
-        for role, agent in self.agents.items():
-            agent.load_state_dict(state["agents"][role])
-        self.state = type(self.state)(**state["game_state"])
-        c = state["counters"]
-        self.episode, self.steps = c["episode"].clone(), c["steps"].clone()
-        self.frozen, self.paused = c["frozen"].clone(), c["paused"].clone()
-        self.episode_return, self.episode_td = c["episode_return"].clone(), c["episode_td"].clone()
-        r = state["records"]
-        played = r["lengths"].shape[1]  # the checkpoint's budget; a resumed run may have a larger one
-        if played > self.E:
-            raise ValueError(f"the checkpoint's records hold {played} episodes, more than this run's {self.E}")
-        for name in ("capture_step", "returns", "td_abs", "lengths"):
-            getattr(self, name)[:, :played] = r[name].numpy()
-        for role, tables in r.get("agent_stats", {}).items():
-            for k, v in tables.items():
-                self.agent_stats[role][k] = np.full((self.L, self.E), np.nan)
-                self.agent_stats[role][k][:, :played] = v.numpy()
-        for role, tables in r.get("watched", {}).items():  # kept when the same learners are watched
-            for k, v in tables.items():
-                if v.shape[0] == len(self.watched):
-                    self.watched_controllers[role][k] = np.full((v.shape[0], self.E, *v.shape[2:]), np.nan)
-                    self.watched_controllers[role][k][:, :played] = v.numpy()
-        # Learners that had finished the checkpoint's budget stopped at an episode end: with a larger budget they
-        # start their next episode as soon as training resumes, as they would have without the stop.
-        self.paused |= (self.episode == played + 1) & ~self.frozen & ~self.finished
-        for role in self.learning:
-            b = state["best"][role]
-            self.best_score[role] = b["score"].numpy().copy()
-            self.best_episode[role] = b["episode"].numpy().copy()
-            self.best_actor[role] = {k: v.clone() for k, v in b["actor"].items()}
-        self.last_good = state["last_good"]
-        self.pending = state["pending"]
-        self.eval_history = [{k: (np.array(v, dtype=float) if isinstance(v, list) else v) for k, v in rec.items()}
-                             for rec in state["eval_history"]]
-        self.divergences = [Divergence(**d) for d in state["divergences"]]
-        self.learning_time, self.eval_time = state["time"]["learning"], state["time"]["eval"]
-        self.compile_time = state["time"].get("compile", 0.0)
-        self.logged_upto = state["logged_upto"]
-        torch.set_rng_state(state["rng"]["torch"])
-        if not torch.equal(state["rng"]["keys"].to(self.keys.device), self.keys):
-            raise ValueError("the checkpoint was written by a run with another seed or number of learners")
+        load_trainer_state(self, state)
         if self.cfg.train.compile is None:  # decide again, on the work that is left
             self.engine = self._engine(done=self.completed_episodes())
 

@@ -371,7 +371,7 @@ def build_results(trainer: Trainer, status: str = "finished") -> dict:
 
     controllers = ("final", "best") if cfg.eval.every > 0 else ("final",)  # "best": from the periodic evaluation
     for controller in controllers:
-        if not trainer.learning or status == "interrupted":
+        if not trainer.learning or status == "interrupted" or not positions:  # (no starts: not the two-car game)
             break
         policies = {role: (trainer.agents[role].policy() if controller == "final" else
                            trainer.agents[role].policy(trainer.best_actor[role])) for role in trainer.learning}
@@ -381,11 +381,13 @@ def build_results(trainer: Trainer, status: str = "finished") -> dict:
             add("classical", "learned", controller, {"evader": policies["evader"]})
         if len(policies) == 2:
             add("learned", "learned", controller, policies)
-    classical = trainer.evaluate({}, positions) if status != "interrupted" else []
+    classical = trainer.evaluate({}, positions) if status != "interrupted" and positions else []
     for s, start in enumerate(positions if classical else []):
         rows.append({"evader_start": start, "pursuer": "classical", "evader": "classical", "controller": "final",
                      "capture_time_s": [classical[0][s]]})
+    returns = gymnasium_scores(trainer, controllers) if status != "interrupted" else {}
     return {
+        **returns,
         "game": cfg.game.name,
         "method": cfg.method.name,
         "seed": cfg.seed,
@@ -401,9 +403,41 @@ def build_results(trainer: Trainer, status: str = "finished") -> dict:
     }
 
 
+def gymnasium_scores(trainer: Trainer, controllers: tuple[str, ...]) -> dict:
+    """A game that is a Gymnasium env: ``final_returns`` (and ``best_returns``), per learner the greedy controller's
+    mean return over ``eval.final_episodes`` episodes of Gymnasium's own env, ``reset(seed=10_000 + i)`` (None for
+    a learner that diverged)."""
+    from fuzzytorch.training.scoring import gymnasium_returns
+
+    env_id, episodes = getattr(trainer.game, "gymnasium_id", None), trainer.cfg.eval.final_episodes
+    if env_id is None or not trainer.learning or episodes == 0:
+        return {}
+    role, frozen, out = trainer.learning[0], trainer.frozen.cpu().numpy(), {}
+    agent = trainer.agents[role]
+    for controller in controllers:
+        policy = agent.policy() if controller == "final" else agent.policy(trainer.best_actor[role])
+        returns = gymnasium_returns(env_id, policy, trainer.L, episodes, dtype=trainer.dtype,
+                                    max_steps=getattr(trainer.cfg.game, "max_steps", None))
+        out[f"{controller}_returns"] = [None if frozen[k] else round(float(r), 3) for k, r in
+                                        enumerate(returns.mean(1))]
+    out["return_episodes"] = episodes
+    return out
+
+
+def _spread(values: list) -> str:
+    finite = [v for v in values if v is not None]
+    return f"{np.median(finite):.1f} [{min(finite):.1f}–{max(finite):.1f}]" if finite else "— (all diverged)"
+
+
 def summary_table(results: dict, cfg: Config) -> str:
     """One row per evaluation start: classical, this run (median [min–max] over learners), the paper's value for
     this method where the paper has one; the title says how the run ended when it did not finish."""
+    if "final_returns" in results:  # a Gymnasium game: its returns, not capture times
+        lines = [f"{c} controllers: mean return over {results['return_episodes']} Gymnasium episodes, median "
+                 f"{_spread(results[f'{c}_returns'])} over learners"
+                 for c in ("final", "best") if f"{c}_returns" in results]
+        return "\n".join(["", f"{results['game']} / {results['method']}: learning time "
+                           f"{results['learning_time_s']:.1f} s, {results['steps']} steps", *lines, ""])
     rows = results["evaluation"]
     starts = [tuple(r["evader_start"]) for r in rows if r["pursuer"] == r["evader"] == "classical"]
     pairings = sorted({(r["pursuer"], r["evader"]) for r in rows} - {("classical", "classical")})

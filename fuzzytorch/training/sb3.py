@@ -127,12 +127,13 @@ class Bookkeeping(BaseCallback):
         agent = t.agents[role]
         agent.set_learner(k, policy_layers(self.model))
         mine = {name: value[k:k + 1] for name, value in agent.controller().items()}
-        policies = dict(zip(("pursuer", "evader"), classical_policies(t.game), strict=True))
+        rules, positions = t.game.rules, t.scoring.positions
+        policies = dict(zip(("pursuer", "evader"), classical_policies(rules), strict=True))
         policies[role] = agent.policy(mine)
-        times = capture_times(t.game, policies["pursuer"], policies["evader"],
-                              torch.tensor(t.select_positions, dtype=t.dtype, device=t.device), learners=1)
-        score = selection_scores(t.game, times, role)[0]
-        S = len(t.select_positions)
+        times = capture_times(rules, policies["pursuer"], policies["evader"],
+                              torch.tensor(positions, dtype=t.dtype, device=t.device), learners=1)
+        score = selection_scores(rules, times, role)[0]
+        S = len(positions)
         record = self.rounds.setdefault(self.episode, {  # as the trainer's evaluation rounds (eval_history)
             "scores": np.full(t.L, np.nan), "times": np.full((t.L, S), np.nan), "steps": np.full(t.L, -1.0),
             "learning_time_s": np.full(t.L, np.nan)})

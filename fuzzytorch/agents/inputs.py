@@ -1,0 +1,94 @@
+"""What a fuzzy agent sees of a game: which observations, and the initial sets on each, from the game's
+observation space (:class:`~fuzzytorch.games.protocol.Box`: names and ranges) and the method's settings.
+
+Every input gets ``n_mfs`` Gaussian sets evenly spread over its range, each as wide as ``overlap`` × the spacing
+(:func:`even_sets`); the range is the space's typical range (its bounds where no typical range is given), or the
+method's own for that observation name (``ranges``)::
+
+    >>> from fuzzytorch.games.protocol import Box
+    >>> space = Box(("x", "v"), (-1.2, -0.07), (0.6, 0.07))
+    >>> inputs = fuzzy_inputs(space, n_mfs=3, overlap=0.75)
+    >>> inputs.names, [round(c, 4) for c in inputs.centers[0].tolist()], round(float(inputs.sigmas[0, 0]), 4)
+    (('x', 'v'), [-1.2, -0.3, 0.6], 0.675)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+
+def even_sets(low: float, high: float, n_mfs: int, overlap: float) -> tuple[Tensor, Tensor]:
+    """``n_mfs`` centres evenly spaced from ``low`` to ``high`` (float64), each set's width ``σ = overlap ×`` the
+    spacing ``(high − low) / (n_mfs − 1)``."""
+    centers = torch.linspace(low, high, n_mfs, dtype=torch.float64)
+    return centers, torch.full((n_mfs,), overlap * (high - low) / (n_mfs - 1), dtype=torch.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class FuzzyInputs:
+    """The inputs of a fuzzy agent: observation names and positions, initial sets, and the mirror's flags.
+
+    Attributes:
+        names: the observations the agent sees, in order.
+        index: their positions in the game's observation vector.
+        centers, sigmas: the initial sets, ``(len(names), n_mfs)`` float64.
+        mirrored: per input, whether the game's mirror symmetry flips its sign (None: the game has none).
+    """
+
+    names: tuple[str, ...]
+    index: tuple[int, ...]
+    centers: Tensor
+    sigmas: Tensor
+    mirrored: tuple[bool, ...] | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        if len(self.index) != n or tuple(self.centers.shape[:1]) != (n,) or self.sigmas.shape != self.centers.shape:
+            raise ValueError(f"FuzzyInputs needs one index and one row of centres and widths per name ({n}), got "
+                             f"{len(self.index)} and {tuple(self.centers.shape)} / {tuple(self.sigmas.shape)}")
+        if self.mirrored is not None and len(self.mirrored) != n:
+            raise ValueError(f"FuzzyInputs.mirrored needs one flag per name ({n}), got {len(self.mirrored)}")
+
+    def __call__(self, obs: Tensor) -> Tensor:
+        """The agent's inputs ``(…, len(names))`` of observations ``(…, n_obs)`` (a slice where they are adjacent)."""
+        first = self.index[0]
+        if self.index == tuple(range(first, first + len(self.index))):
+            return obs[..., first:first + len(self.index)]
+        return obs[..., list(self.index)]
+
+
+def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int = 3, overlap: float = 0.75,
+                 ranges: Mapping[str, Sequence[float]] | None = None,
+                 mirrored: Sequence[bool] | None = None) -> FuzzyInputs:
+    """The inputs of a fuzzy agent over the observations ``names`` (default: all) of ``space``.
+
+    Args:
+        space: the role's observation space (a :class:`~fuzzytorch.games.protocol.Box`).
+        names: the observations to see, by name.
+        n_mfs: sets per input; overlap: each set's width as a fraction of the spacing of the centres.
+        ranges: ``{name: (low, high)}`` spans that replace the space's ranges for those observations.
+        mirrored: per observation of the space, whether the game's mirror symmetry flips it.
+
+    Raises:
+        ValueError: an unknown observation name, or a range that is not ``low < high``.
+    """
+    names = tuple(space.names if names is None else names)
+    spans = dict(zip(space.names, space.ranges(), strict=True)) if names else {}
+    for name, span in (ranges or {}).items():
+        if name not in space.names:
+            raise ValueError(f"method.ranges names observations of {list(space.names)}, got {name!r}")
+        low, high = (float(v) for v in span)
+        if not low < high:
+            raise ValueError(f"method.ranges.{name} must be [low, high] with low < high, got {list(span)}")
+        spans[name] = (low, high)
+    unknown = [name for name in names if name not in space.names]
+    if unknown or not names:
+        raise ValueError(f"the inputs must be observations of {list(space.names)}, got {list(names)}")
+    index = tuple(space.names.index(name) for name in names)
+    sets = [even_sets(*spans[name], n_mfs, overlap) for name in names]
+    flags = None if mirrored is None else tuple(bool(mirrored[i]) for i in index)
+    return FuzzyInputs(names, index, torch.stack([c for c, _ in sets]), torch.stack([s for _, s in sets]), flags)

@@ -1,0 +1,114 @@
+"""The configurations of the games besides the two cars (whose :class:`~fuzzytorch.training.config.GameConfig` is the
+paper's): Gymnasium's classic control batched in torch (``game=pendulum``, ``mountain_car_continuous``,
+``cartpole``) and any Gymnasium env through ``gymnasium.vector`` (``game=gymnasium game.id=Acrobot-v1``).
+
+Each schema answers what the trainer asks of a game's configuration: the game of the protocol it plays
+(``protocol_game``), the roles that learn (every role: these games have no strategies), how the periodic evaluation
+scores a controller (the mean greedy return over ``eval.select_starts`` fixed starts, :class:`ReturnScoring`) and
+whether a method can serve the game (``check_method``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from fuzzytorch._checks import check_range
+
+
+class _ReturnGame:
+    """What the games scored by their return share."""
+
+    name: str
+
+    @property
+    def learning_roles(self) -> tuple[str, ...]:
+        return ("agent",)
+
+    def strategies(self, game: Any) -> dict[str, Any]:
+        """No role is played by a strategy: every role learns."""
+        return {}
+
+    def scoring(self, cfg: Any, game: Any, strategies: dict[str, Any], dtype: Any, device: Any) -> Any:
+        """The mean greedy return over ``cfg.eval.select_starts`` fixed starts of the game."""
+        from fuzzytorch.training.scoring import ReturnScoring
+
+        return ReturnScoring(game, cfg.learners, cfg.eval.select_starts, strategies, game.max_steps, device)
+
+    def check_method(self, method: Any) -> None:
+        """A method serves a game with a continuous one-dimensional action if its builder takes the game's inputs."""
+        from fuzzytorch.agents import METHODS
+        from fuzzytorch.games.protocol import Box
+
+        game = self.protocol_game(None, None) if self.pure else None
+        space = game.action_space(game.roles[0]) if game is not None else None
+        able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
+        if isinstance(space, Box) and method.name not in able:
+            raise ValueError(f"method={method.name} plays the two-car game only; game={self.name} (a continuous "
+                             f"action) takes one of {able}")
+
+    pure = True
+
+
+@dataclass
+class ClassicGameConfig(_ReturnGame):
+    """Gymnasium's classic control in torch (:mod:`fuzzytorch.games.classic`): ``name`` is ``pendulum``,
+    ``mountain_car_continuous`` or ``cartpole``; ``max_steps`` replaces Gymnasium's time limit (null: keep it)."""
+
+    name: str = "pendulum"
+    max_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        from fuzzytorch.games.classic import GAMES as CLASSIC
+
+        if self.name not in CLASSIC:
+            raise ValueError(f"game.name must be one of {sorted(CLASSIC)}, got {self.name!r}")
+        if self.max_steps is not None:
+            check_range("game", "max_steps", self.max_steps, 1, None)
+
+    def protocol_game(self, cfg: Any, dtype: Any) -> Any:
+        import torch
+
+        from fuzzytorch.games.classic import GAMES as CLASSIC
+
+        limit = {} if self.max_steps is None else {"max_steps": self.max_steps}
+        return CLASSIC[self.name](**limit, dtype=dtype or torch.float64)
+
+
+@dataclass
+class GymnasiumGameConfig(_ReturnGame):
+    """Any Gymnasium env by its id, played through ``gymnasium.vector`` (one env per learner; eager, one tick per
+    engine call: the env is not a torch function), e.g. ``game=gymnasium game.id=Acrobot-v1``."""
+
+    name: str = "gymnasium"
+    id: str = "Acrobot-v1"
+    max_steps: int | None = None
+
+    pure = False
+
+    def __post_init__(self) -> None:
+        import gymnasium
+
+        if self.id not in gymnasium.registry:
+            raise ValueError(f"game.id must be a registered Gymnasium id (e.g. Acrobot-v1, Pendulum-v1), got "
+                             f"{self.id!r}")
+        if self.max_steps is not None:
+            check_range("game", "max_steps", self.max_steps, 1, None)
+
+    def scoring(self, cfg: Any, game: Any, strategies: dict[str, Any], dtype: Any, device: Any) -> Any:
+        """The mean greedy return over ``cfg.eval.select_starts`` episodes of Gymnasium's env, fixed seeds."""
+        from fuzzytorch.training.scoring import GymnasiumScoring
+
+        return GymnasiumScoring(self.id, cfg.learners, cfg.eval.select_starts, dtype, self.max_steps)
+
+    def protocol_game(self, cfg: Any, dtype: Any) -> Any:
+        import torch
+
+        from fuzzytorch.games.vector import GymnasiumVectorGame
+
+        learners, seed = (cfg.learners, cfg.seed) if cfg is not None else (1, 0)
+        return GymnasiumVectorGame(self.id, learners, seed, dtype or torch.float64, self.max_steps)
+
+
+GAMES: dict[str, type] = {name: ClassicGameConfig for name in ("pendulum", "mountain_car_continuous", "cartpole")}
+GAMES["gymnasium"] = GymnasiumGameConfig
