@@ -168,3 +168,9 @@ def test_gymnasium_scores_a_controller_in_its_own_env_from_the_seeds_10000_plus_
 def test_the_docstring_examples_run(module):
     failures, tried = doctest.testmod(module, extraglobs={"torch": torch})
     assert tried > 0 and failures == 0
+
+
+def test_the_two_car_game_passes_the_protocol_checker():
+    from fuzzytorch.games.checks import check_game
+
+    check_game(_two_cars(2, distance_input=("evader",)))

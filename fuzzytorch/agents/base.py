@@ -1,6 +1,7 @@
 """The protocol every method implements: an ``nn.Module`` whose ``act``/``learn`` are pure functions of its state.
 
-One agent plays one role (pursuer or evader) for ``L`` independent learners at once.  Its **state** is a flat
+One agent plays one role of a game (the pursuer or the evader, a pendulum's controller) for ``L`` independent
+learners at once.  Its **state** is a flat
 dict of tensors, each with the learner dim first, named as in ``state_dict()``: the parameters and persistent
 buffers that carry the learner dim (eligibility traces, learning rates, random keys: everything that changes or
 that the functions read per learner).  The module holds
@@ -34,14 +35,14 @@ State = dict[str, Tensor]
 
 
 class Transition(NamedTuple):
-    """One tick of experience for one role, every field ``(L, …)``."""
+    """One tick of experience for one role, every field ``(L, …)`` (see :mod:`fuzzytorch.games.protocol`)."""
 
-    obs: Tensor  # (L, 4) observation at t: [δ, δ̇, D, ψ]
+    obs: Tensor  # (L, n_obs) observation at t (the two-car game: [δ, δ̇, D, ψ])
     action: Tensor  # (L,) the exploring action the agent chose
-    applied: Tensor  # (L,) the action the car applied (clipped to its steering limit)
-    reward: Tensor  # (L,) r_{t+1}, eq. (37) for the pursuer, its negative for the evader
-    next_obs: Tensor  # (L, 4)
-    terminated: Tensor  # (L,) bool: capture
+    applied: Tensor  # (L,) the action the game applied (clipped to its bounds)
+    reward: Tensor  # (L,) r_{t+1} of this role (two-car: eq. (37) for the pursuer, its negative for the evader)
+    next_obs: Tensor  # (L, n_obs)
+    terminated: Tensor  # (L,) bool: the game ended (capture, a goal reached)
     truncated: Tensor  # (L,) bool: time limit
     active: Tensor  # (L,) bool: learners that may update (not frozen, finished or paused)
 

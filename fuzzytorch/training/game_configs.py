@@ -36,18 +36,26 @@ class _ReturnGame:
         return ReturnScoring(game, cfg.learners, cfg.eval.select_starts, strategies, game.max_steps, device)
 
     def check_method(self, method: Any) -> None:
-        """A method serves a game with a continuous one-dimensional action if its builder takes the game's inputs."""
-        from fuzzytorch.agents import METHODS
+        """The fuzzy actor-critics serve a game with a one-dimensional continuous action ``[-a, a]`` and nothing
+        else; a method for the two-car game only (its inputs fixed to δ, δ̇) serves no other game."""
+        from fuzzytorch.agents import METHODS, FACLAgent, QLFISAgent
         from fuzzytorch.games.protocol import Box
 
-        game = self.protocol_game(None, None) if self.pure else None
-        space = game.action_space(game.roles[0]) if game is not None else None
+        space = self.action_space_probe()
+        entry = METHODS[method.name]
         able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
-        if isinstance(space, Box) and method.name not in able:
+        actor_critic = isinstance(entry.builder, type) and issubclass(entry.builder, (QLFISAgent, FACLAgent))
+        if isinstance(space, Box) and not entry.observation_inputs:
             raise ValueError(f"method={method.name} plays the two-car game only; game={self.name} (a continuous "
                              f"action) takes one of {able}")
+        if not isinstance(space, Box) and actor_critic:
+            raise ValueError(f"method={method.name} needs a continuous action; game={self.name} has {space}: use a "
+                             "discrete method")
 
-    pure = True
+    def action_space_probe(self) -> Any:
+        game = self.protocol_game(None, None)
+        return game.action_space(game.roles[0])
+
 
 
 @dataclass
@@ -84,8 +92,6 @@ class GymnasiumGameConfig(_ReturnGame):
     id: str = "Acrobot-v1"
     max_steps: int | None = None
 
-    pure = False
-
     def __post_init__(self) -> None:
         import gymnasium
 
@@ -94,6 +100,13 @@ class GymnasiumGameConfig(_ReturnGame):
                              f"{self.id!r}")
         if self.max_steps is not None:
             check_range("game", "max_steps", self.max_steps, 1, None)
+
+    def action_space_probe(self) -> Any:
+        import gymnasium
+
+        from fuzzytorch.games.vector import _space
+
+        return _space(gymnasium.make(self.id).action_space, "action")
 
     def scoring(self, cfg: Any, game: Any, strategies: dict[str, Any], dtype: Any, device: Any) -> Any:
         """The mean greedy return over ``cfg.eval.select_starts`` episodes of Gymnasium's env, fixed seeds."""

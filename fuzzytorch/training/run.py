@@ -432,7 +432,7 @@ def _spread(values: list) -> str:
 def summary_table(results: dict, cfg: Config) -> str:
     """One row per evaluation start: classical, this run (median [min–max] over learners), the paper's value for
     this method where the paper has one; the title says how the run ended when it did not finish."""
-    if "final_returns" in results:  # a Gymnasium game: its returns, not capture times
+    if not hasattr(cfg.game, "case"):  # not the two-car game: Gymnasium's returns, not capture times
         lines = [f"{c} controllers: mean return over {results['return_episodes']} Gymnasium episodes, median "
                  f"{_spread(results[f'{c}_returns'])} over learners"
                  for c in ("final", "best") if f"{c}_returns" in results]

@@ -87,6 +87,11 @@ class TensorBoardLogger:
 
     def on_evaluation(self, trainer: Trainer, record: dict) -> None:
         for role in trainer.learning:
+            if f"{role}_returns" in record:  # a game scored by its return: the score is minus the mean return
+                value = _nanmedian(-np.asarray(record[role], dtype=float))
+                if value is not None:
+                    self.writer.add_scalar("eval/episodic_return", value, record["episode"])
+                continue
             scores = np.abs(np.asarray(record[role], dtype=float))
             tag = "eval/capture_time" if role == "pursuer" else "eval/evader_capture_time"
             value = _nanmedian(scores)

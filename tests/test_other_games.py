@@ -1,0 +1,46 @@
+"""train.py on games other than the two cars: the classic-control games in torch and any Gymnasium env, scored in
+Gymnasium's own env (results.json's final_returns, best_returns), with TensorBoard's episodic return."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import compose
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from fuzzytorch.training import run, to_config
+
+SHORT = ["learners=2", "train.episodes=2", "train.compile=false", "train.progress=false", "eval.every=1",
+         "eval.select_starts=2", "eval.final_episodes=2", "game.max_steps=15"]
+
+
+def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
+    assert to_config(compose(["game=pendulum"])).method.name == "facl"
+    cfg = to_config(compose(["game=mountain_car_continuous", "method=qlfis_robust", "method.symmetry=none"]))
+    assert cfg.method.name == "qlfis_robust" and cfg.game.name == "mountain_car_continuous"
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["game=pendulum", "method=dai"], "method=dai plays the two-car game only; game=pendulum"),
+    (["game=pendulum", "game.max_steps=0"], "game.max_steps must be in"),
+    (["game=gymnasium", "game.id=NoSuchEnv-v9"], "game.id must be a registered Gymnasium id"),
+    (["game=gymnasium", "game.id=Acrobot-v1", "method=facl"], "method=facl needs a continuous action"),
+    (["game=pendulum", "eval.final_episodes=-1"], "eval.final_episodes must be in"),
+])
+def test_bad_settings_of_the_other_games_fail_at_composition(overrides, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
+        to_config(compose(overrides))
+
+
+@pytest.mark.parametrize("game", [["game=pendulum", "method=rgfacl"], ["game=gymnasium", "game.id=Pendulum-v1"]])
+def test_a_run_writes_gymnasiums_returns_of_the_final_and_best_controllers(tmp_path, game):
+    results = run(compose([*game, *SHORT]), tmp_path)
+    assert results["status"] == "finished" and results["steps"] == 2 * 2 * 15
+    assert len(results["final_returns"]) == len(results["best_returns"]) == 2 and results["return_episodes"] == 2
+    assert all(-16.3 * 15 <= r <= 0 for r in results["final_returns"])  # Pendulum's reward is in [-16.3, 0]
+    assert json.loads((tmp_path / "results.json").read_text())["final_returns"] == results["final_returns"]
+    events = EventAccumulator(str(tmp_path / "tensorboard"))
+    events.Reload()
+    assert [e.step for e in events.Scalars("charts/episodic_return")] == [1, 2]
+    assert [e.step for e in events.Scalars("eval/episodic_return")] == [1, 2]
