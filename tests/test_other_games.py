@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from conftest import compose
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -44,3 +45,9 @@ def test_a_run_writes_gymnasiums_returns_of_the_final_and_best_controllers(tmp_p
     events.Reload()
     assert [e.step for e in events.Scalars("charts/episodic_return")] == [1, 2]
     assert [e.step for e in events.Scalars("eval/episodic_return")] == [1, 2]
+    from fuzzytorch.report.returns import median_learner, returns_report
+
+    text = returns_report(tmp_path, tmp_path / "report", threshold=-100.0).read_text()
+    k = median_learner(results["final_returns"])
+    assert f"| final | {np.median(results['final_returns']):.1f} |" in text and f"median learner ({k}" in text
+    assert (tmp_path / "report" / "policy.png").exists() and (tmp_path / "report" / "learning_curve.png").exists()
