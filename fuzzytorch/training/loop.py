@@ -114,6 +114,7 @@ class Trainer:
                        for role in self.roles}
         self.learning = [role for role in self.roles if self.agents[role].learns]
         self.scoring = cfg.game.scoring(cfg, self.game, self.strategies, self.dtype, self.device)
+        self.select_positions = getattr(self.scoring, "positions", None)  # the two-car game's selection starts
 
         # Per-learner counters.  episode: the episode being played (1-based); steps: ticks played in total.
         self.episode = torch.ones(L, dtype=torch.int64, device=self.device)

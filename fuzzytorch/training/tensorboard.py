@@ -140,6 +140,10 @@ class TensorBoardLogger:
                 x, y = row["evader_start"]
                 key = f"hparam/{row['controller']}_{row['pursuer']}_vs_{row['evader']}_{x:g}_{y:g}"
                 metrics[key] = float(np.median(values))
+        for controller in ("final", "best"):  # a game scored by Gymnasium's returns
+            values = [v for v in results.get(f"{controller}_returns") or [] if v is not None]
+            if values:
+                metrics[f"hparam/{controller}_return"] = float(np.median(values))
         cfg = trainer.cfg
         hparams = {"game": cfg.game.name, "method": cfg.method.name, "learners": cfg.learners, "seed": cfg.seed,
                    "episodes": cfg.train.episodes}
