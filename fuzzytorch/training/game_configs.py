@@ -14,6 +14,33 @@ from dataclasses import dataclass
 from typing import Any
 
 from fuzzytorch._checks import check_range
+from fuzzytorch.games import classical_policies
+from fuzzytorch.games.two_cars import TwoCarGame
+
+
+class TwoCarHooks:
+    """What the trainer asks of the two-car game's configuration (:class:`~fuzzytorch.training.config.GameConfig`,
+    which holds the fields)."""
+
+    def protocol_game(self, cfg: Any, dtype: Any) -> TwoCarGame:
+        """The game of the protocol that the trainer plays: the rules, with the evader's training starts."""
+        from fuzzytorch.training.scoring import training_starts
+
+        train = cfg.train
+        return TwoCarGame(self.build(), tuple(map(tuple, training_starts(train.start_grid, train.start_extent))),
+                          dtype, tuple(self.distance_input), self.distance_range)
+
+    def strategies(self, game: TwoCarGame) -> dict[str, Any]:
+        """The policies of the roles that do not learn: the classical pursuer and evader."""
+        return dict(zip(game.roles, classical_policies(game.rules), strict=True))
+
+    def scoring(self, cfg: Any, game: TwoCarGame, strategies: dict[str, Any], dtype: Any, device: Any) -> Any:
+        """How the periodic evaluation scores a controller: capture times from the selection starts."""
+        from fuzzytorch.training.scoring import CaptureScoring, default_select_positions
+
+        positions = cfg.eval.select_positions or default_select_positions(cfg.train.start_grid,
+                                                                           cfg.train.start_extent)
+        return CaptureScoring(game, positions, cfg.learners, dtype, device)
 
 
 class _ReturnGame:

@@ -55,7 +55,7 @@ def build_agent(cfg: Config, role: str, game, keys: Tensor, dtype: torch.dtype, 
             raise ValueError(f"the role {role!r} of game={cfg.game.name} has no strategy to play it: it must learn")
         return ClassicalAgent(strategies[role], cfg.learners)
     bound = action_bound(game.action_space(role), role)
-    schedule = cfg.train.schedule_episodes or cfg.train.episodes  # "Max. Episodes" of eqs. (38)-(39)
+    schedule = cfg.train.schedule_length  # "Max. Episodes" of eqs. (38)-(39)
     extra = {}
     if METHODS[cfg.method.name].observation_inputs:
         space = game.observation_space(role)
