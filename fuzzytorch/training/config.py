@@ -26,10 +26,11 @@ from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
 from fuzzytorch.training.bounds import BOUNDS, MAX_EXTENT, MAX_LEARNERS, VALIDATED_BUDGETS
 from fuzzytorch.training.checkpoint import CheckpointError, completed_episodes, read_checkpoint
+from fuzzytorch.training.game_configs import GAMES, TwoCarHooks
 
 
 @dataclass
-class GameConfig:
+class GameConfig(TwoCarHooks):
     """The game (§4, §6.1); ``case`` 1, 2 (eqs. (42)–(46)) or 3 (case 1 with both players learning)."""
 
     name: str = "case1"
@@ -73,6 +74,7 @@ class GameConfig:
         check_range("game", "distance_range", self.distance_range, 0, None, low_open=True)
 
     def build(self) -> PursuitEvasion:
+        """The game's rules."""
         fields = {f.name for f in dataclasses.fields(PursuitEvasion)}
         return PursuitEvasion(**{k: v for k, v in dataclasses.asdict(self).items() if k in fields})
 
@@ -133,9 +135,16 @@ class EvalConfig:
     every: int = 25
     positions: list[Any] | None = None  # [[x, y], ...]; checked and converted to floats below
     select_positions: list[Any] | None = None
+    # Games other than the two cars: the periodic evaluation's fixed starts of the game (mean greedy return), and
+    # the episodes of Gymnasium's own env (seeds 10_000 + i) that score each final controller (results.json's
+    # final_returns; 0: none)
+    select_starts: int = 10
+    final_episodes: int = 100
 
     def __post_init__(self) -> None:
         check_range("eval", "every", self.every, 0, None)
+        check_range("eval", "select_starts", self.select_starts, 1, None)
+        check_range("eval", "final_episodes", self.final_episodes, 0, None)
         for key in ("positions", "select_positions"):
             value = getattr(self, key)
             if value is None:
@@ -176,7 +185,7 @@ class LogConfig:
 class Config:
     """The whole run: ``python train.py game=case2 method=qlfis learners=32 seed=0``."""
 
-    game: GameConfig = field(default_factory=GameConfig)
+    game: Any = MISSING  # GameConfig (the two cars) or a schema of GAMES (training/game_configs.py): `game=…`
     method: Any = MISSING  # a schema of fuzzytorch.agents.METHODS, chosen by the `method` config group
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -190,12 +199,14 @@ class Config:
     def __post_init__(self) -> None:
         if self.method is MISSING or self.method == MISSING:  # built in code without a method: QLFIS
             self.method = QLFISConfig()
+        if self.game is MISSING or self.game == MISSING:  # built in code without a game: case 1
+            self.game = GameConfig()
         check_range("", "learners", self.learners, 1, MAX_LEARNERS)
         check_range("", "seed", self.seed, 0, (1 << 31) - 1)
         check_choice("", "dtype", self.dtype, ("float32", "float64"))
         for k in self.log.learners:
             check_range("log", "learners", k, 0, self.learners - 1)
-        if self.game.distance_input and not METHODS[self.method.name].distance_input:
+        if getattr(self.game, "distance_input", None) and not METHODS[self.method.name].distance_input:
             able = sorted(k for k, m in METHODS.items() if m.distance_input)
             raise ValueError(f"game.distance_input={self.game.distance_input} needs a method whose actor can take "
                              f"the distance as an input, one of {able}; got method={self.method.name}")
@@ -211,7 +222,10 @@ class Config:
             check(self)
         self._check_finite()
         self._check_bounds()
-        self._check_starts()
+        if isinstance(self.game, GameConfig):
+            self._check_starts()
+        else:
+            self.game.check_method(self.method)
         validated = VALIDATED_BUDGETS.get(self.method.name)
         if validated is not None and self.train.schedule_length < validated[0]:
             logging.getLogger("fuzzytorch").warning(
@@ -256,10 +270,18 @@ class Config:
                                      f"pursuer's start ({px:g}, {py:g}), got [{x:g}, {y:g}]")
 
     def evaluation_positions(self) -> list[list[float]]:
-        """The reported evaluation starts: ``eval.positions``, or the paper's four for the case (Tables II, IV)."""
+        """The reported evaluation starts of the two-car game: ``eval.positions``, or the paper's four for the case
+        (Tables II, IV); none for other games."""
         if self.eval.positions is not None:
             return self.eval.positions
+        if not isinstance(self.game, GameConfig):
+            return []
         return [list(start) for start in paper.EVALUATION_STARTS[self.game.case]]
+
+
+def game_schema(name: str | None) -> type:
+    """The schema of the game configuration named ``name`` (the two-car :class:`GameConfig` for any other name)."""
+    return GAMES.get(name, GameConfig)
 
 
 def register_configs() -> None:
@@ -269,6 +291,8 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
     cs.store(group="game", name="base_game", node=GameConfig)
+    for name, schema in GAMES.items():
+        cs.store(group="game", name=f"base_{name}", node=schema)
     for name, method in METHODS.items():
         cs.store(group="method", name=f"base_{name}", node=method.schema)
 
@@ -298,7 +322,8 @@ SECTIONS = {"game": GameConfig, "train": TrainConfig, "eval": EvalConfig, "log":
 def known_keys(method: str | None = None) -> list[str]:
     """Every setting's dotted key (``train.episodes``), the method's for ``method`` (or every method's)."""
     keys = [f.name for f in dataclasses.fields(Config)]
-    keys += [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)]
+    keys += [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls) if s != "game"]
+    keys += sorted({f"game.{f.name}" for cls in {GameConfig, *GAMES.values()} for f in dataclasses.fields(cls)})
     schemas = [METHODS[method].schema] if method in METHODS else [m.schema for m in METHODS.values()]
     keys += sorted({f"method.{f.name}" for schema in schemas for f in dataclasses.fields(schema)})
     return keys
@@ -361,7 +386,9 @@ def config_from_dict(data: dict) -> Config:
     its sections; a key no schema has raises ``ValueError``."""
     check_known_keys(data)
     kwargs = {k: v for k, v in data.items() if k not in (*SECTIONS, "method")}
-    kwargs.update({k: cls(**data[k]) for k, cls in SECTIONS.items() if k in data})
+    kwargs.update({k: cls(**data[k]) for k, cls in SECTIONS.items() if k in data and k != "game"})
+    if "game" in data:
+        kwargs["game"] = game_schema(data["game"].get("name"))(**data["game"])
     method = data["method"]
     return Config(method=METHODS[method["name"]].schema(**method), **kwargs)
 
@@ -457,6 +484,7 @@ def resume_config(checkpoint: str | os.PathLike, overrides: Mapping[str, Any] | 
     data["resume"] = str(checkpoint)
     conf = OmegaConf.structured(Config)
     conf.method = OmegaConf.structured(METHODS[data["method"]["name"]].schema)
+    conf.game = OmegaConf.structured(game_schema(data["game"].get("name")))
     conf = OmegaConf.merge(conf, data)
     for key, value in (overrides or {}).items():
         if key in ("game", "method"):

@@ -87,6 +87,11 @@ class TensorBoardLogger:
 
     def on_evaluation(self, trainer: Trainer, record: dict) -> None:
         for role in trainer.learning:
+            if f"{role}_returns" in record:  # a game scored by its return: the score is minus the mean return
+                value = _nanmedian(-np.asarray(record[role], dtype=float))
+                if value is not None:
+                    self.writer.add_scalar("eval/episodic_return", value, record["episode"])
+                continue
             scores = np.abs(np.asarray(record[role], dtype=float))
             tag = "eval/capture_time" if role == "pursuer" else "eval/evader_capture_time"
             value = _nanmedian(scores)
@@ -135,6 +140,10 @@ class TensorBoardLogger:
                 x, y = row["evader_start"]
                 key = f"hparam/{row['controller']}_{row['pursuer']}_vs_{row['evader']}_{x:g}_{y:g}"
                 metrics[key] = float(np.median(values))
+        for controller in ("final", "best"):  # a game scored by Gymnasium's returns
+            values = [v for v in results.get(f"{controller}_returns") or [] if v is not None]
+            if values:
+                metrics[f"hparam/{controller}_return"] = float(np.median(values))
         cfg = trainer.cfg
         hparams = {"game": cfg.game.name, "method": cfg.method.name, "learners": cfg.learners, "seed": cfg.seed,
                    "episodes": cfg.train.episodes}
