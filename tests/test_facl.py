@@ -213,11 +213,11 @@ def facl_trainer(method, learners: int, case: int = 1, role: str = "pursuer", co
 
 ENGINE_CASES = [
     ("facl, case 1", FACLConfig(), 1, "pursuer"),
-    ("facl, both learn (case 3)", FACLConfig(), 3, "both"),
     ("rgfacl, case 2", RGFACLConfig(), 2, "pursuer"),
-    ("rgfacl, evader only", RGFACLConfig(), 1, "evader"),
 ]
-MORE_ENGINE_CASES = [
+MORE_ENGINE_CASES = [  # (slow: each is a compile of its own)
+    ("facl, both learn (case 3)", FACLConfig(), 3, "both"),
+    ("rgfacl, evader only", RGFACLConfig(), 1, "evader"),
     ("facl, case 2, linear actor", FACLConfig(actor_update="linear"), 2, "pursuer"),
     ("facl, evader only, tuned sets", FACLConfig(tune_inputs=True), 3, "evader"),
     ("rgfacl, both learn (case 3)", RGFACLConfig(), 3, "both"),
@@ -270,7 +270,7 @@ def test_learner_k_of_a_batch_is_the_single_run_with_seed_plus_k(method, small_o
     assert not torch.equal(state["actor.consequents"][2], state["actor.consequents"][1])
 
 
-@pytest.mark.parametrize("method", ["facl", "rgfacl"])
+@pytest.mark.parametrize("method", ["facl", pytest.param("rgfacl", marks=pytest.mark.slow)])
 def test_resume_equals_the_uninterrupted_run(method, tmp_path, small_overrides):
     base = [f"method={method}", "train.episodes=8", "learners=2", "eval.every=2", *small_overrides]
     straight = run(compose(base), tmp_path / "straight")
