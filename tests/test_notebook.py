@@ -7,6 +7,7 @@ from pathlib import Path
 
 import nbclient  # in the [dev] extra, so this test runs everywhere the tests do
 import nbformat
+import pytest
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "reproduce_paper.ipynb"
 
@@ -19,6 +20,7 @@ def test_notebook_is_saved_without_outputs():
     assert len(parameters) == 1 and "FULL = False" in parameters[0].source
 
 
+@pytest.mark.slow  # about 70 s: it trains every case through the library
 def test_notebook_runs_and_shows_the_report(tmp_path):
     nb = nbformat.read(NOTEBOOK, as_version=4)
     parameters = next(c for c in nb.cells if "parameters" in c.metadata.get("tags", []))
