@@ -179,8 +179,8 @@ def test_eager_ticks_match_a_hand_driven_tick_loop():
 
 @pytest.mark.parametrize(("label", "case", "method", "learners"), [
     ("qlfis", 1, None, 3),
-    ("qlfis, both roles learn (case 3)", 3, None, 2),
-    ("dai (torch.func gradients of a network)", 1, DaiConfig(), 2),
+    pytest.param("qlfis, both roles learn (case 3)", 3, None, 2, marks=pytest.mark.slow),
+    pytest.param("dai (torch.func gradients of a network)", 1, DaiConfig(), 2, marks=pytest.mark.slow),
     ("tabular Q(lambda)", 1, QLearningConfig(), 3),
     ("a user's agent, no engine code", 1, FirstOrderCriticConfig(), 2),
 ])

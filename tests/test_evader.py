@@ -69,6 +69,7 @@ def evader_sweep(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow  # 14 s: five runs and a report
 def test_the_evader_experiment_has_its_own_section_and_is_not_pooled_with_case_3(evader_sweep):
     runs = {r.path.name: r for r in collect(evader_sweep)}
     assert is_evader_experiment(runs["distance"]) and not is_evader_experiment(runs["case3"])

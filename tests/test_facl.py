@@ -334,7 +334,7 @@ def test_the_yaml_defaults_are_the_schemas():
 #   facl    9.8 / 10.6 / 4.5 / 8.6 s: 10 % of classical (limits 10.56 / 11.44 / 4.95 / 9.35)
 #   rgfacl 10.5 / 11.2 / 4.6 / 8.7 s: 15 % (limits 11.04 / 11.96 / 5.18 / 9.78); it converges more slowly here
 #           (at 300 episodes 9.9 / 10.6 / 4.5 / 8.6)
-LEARNING_BOUNDS = [("facl", 1.10), ("rgfacl", 1.15)]
+LEARNING_BOUNDS = [("facl", 1.10), pytest.param("rgfacl", 1.15, marks=pytest.mark.slow)]
 
 
 @pytest.mark.learning

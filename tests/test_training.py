@@ -92,6 +92,7 @@ def test_learner_k_of_a_batch_is_the_single_run_with_seed_plus_k(small_overrides
         torch.testing.assert_close(p[2], q[0], rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow  # 30 s; the default run resumes exactly in test_checkpoints and test_facl
 def test_resume_equals_the_uninterrupted_run(tmp_path, small_overrides):
     base = ["train.episodes=20", "learners=2", "eval.every=5", *small_overrides]
     straight = run(compose(base), tmp_path / "straight")
@@ -233,7 +234,7 @@ def test_qlfis_learns_case_1_within_10_percent_of_classical(tmp_path):
             assert np.median(times) <= 1.10 * TABLE_II[start], (start, row["capture_time_s"])
 
 
-@pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
+@pytest.mark.parametrize("launcher", ["joblib", pytest.param("submitit_local", marks=pytest.mark.slow)])
 def test_sweeps_run_unchanged_with_the_local_launchers(tmp_path, launcher):
     sweep = tmp_path / "sweep"
     proc = run_train_py(["-m", "seed=0,1", f"hydra/launcher={launcher}", "method=classical",
