@@ -10,6 +10,12 @@ tick, for every learner at once (no Python loop over learners):
     Q ← Q + α Δ e,  α = (1/i)^0.7                                         eqs. (7), (40)
 
 with ``i`` the episode.  Peng's Q(λ) (Peng & Williams 1996, the paper's ref. [43]) is the ``peng`` variant.
+
+The trace is sparse: with γλ = 0.15 an entry not visited for n ticks holds at most (γλ)^n (times 1/(1 − γλ) for
+accumulating traces), below float64's eps after 19 ticks.  Each learner keeps the K most recently visited entries
+(their flat cells and values, :func:`trace_capacity`) instead of the whole table; an entry is dropped only when K
+more recent ones are live, so its value is below eps times the current entry's, and the numbers are those of the
+dense trace to float rounding.
 """
 
 from __future__ import annotations
@@ -75,6 +81,7 @@ class QLearningConfig:
     actions: int = 7
     initial_q: float = 0.0
     bootstrap_on_truncation: bool = True
+    trace_entries: int = 0
 
     def __post_init__(self) -> None:
         p = "method"
@@ -87,6 +94,7 @@ class QLearningConfig:
         check_range(p, "delta_bins", self.delta_bins, 1, 10_000)
         check_range(p, "delta_dot_bins", self.delta_dot_bins, 1, 10_000)
         check_range(p, "actions", self.actions, 2, 10_000)
+        check_range(p, "trace_entries", self.trace_entries, 0, 10**9)
         for name in ("delta_limit", "delta_dot_limit"):
             check_range(p, name, getattr(self, name), 0, None, low_open=True)
         if not math.isfinite(self.initial_q):
@@ -96,6 +104,29 @@ class QLearningConfig:
 def inner_edges(bins: int, limit: float, dtype: torch.dtype, device: torch.device | str) -> Tensor:
     """The ``bins − 1`` edges between ``bins`` equal bins over ``[−limit, limit]`` (the outer ones are open)."""
     return torch.linspace(-limit, limit, bins + 1, dtype=dtype, device=device)[1:-1]
+
+
+def trace_capacity(decay: float, accumulating: bool, dtype: torch.dtype, cells: int) -> int:
+    """The live entries a trace needs so that every dropped entry is below ``eps`` of ``dtype`` relative to the
+    current one (whose trace is at least 1).
+
+    An entry last visited ``n`` ticks ago holds at most ``decay ** n · peak`` (``peak``: 1 for replacing traces,
+    ``1 / (1 − decay)`` for accumulating ones).  Of K + 1 distinct entries at most one was last visited at each
+    tick, so the oldest holds at most ``decay ** K · peak``; evicting the smallest of them drops no more than that.
+    Returns the smallest K with ``decay ** K · peak < eps``, at least 1 and at most ``cells`` (the whole table).
+
+    Examples::
+
+        >>> trace_capacity(0.5 * 0.3, False, torch.float64, 525)
+        19
+    """
+    if decay == 0.0:
+        return 1
+    if decay >= 1.0:
+        return cells
+    peak = 1.0 / (1.0 - decay) if accumulating else 1.0
+    k = math.floor(math.log(torch.finfo(dtype).eps / peak) / math.log(decay)) + 1
+    return max(1, min(k, cells))
 
 
 def bin_index(x: Tensor, edges: Tensor) -> Tensor:
@@ -118,10 +149,13 @@ class QLearningAgent(Agent):
             stream (:func:`fuzzytorch.rng.stream_for`).
 
     Shape:
-        - ``q``, ``eligibility``: ``(L, delta_bins, delta_dot_bins, actions)``.
+        - ``q``: ``(L, delta_bins, delta_dot_bins, actions)``.
+        - ``eligibility``, ``eligibility_index``: ``(L, K)``, the values of the K live trace entries and their flat
+          cells ``s · actions + a`` (``cfg.trace_entries``); when K covers the table, ``eligibility`` is the dense
+          ``(L, delta_bins, delta_dot_bins, actions)`` and the cells are every cell in order.
         - ``act``: obs ``(L, 4)``, steps ``(L,)`` -> steering ``(L,)``; ``greedy``: ``(L, *, 4) -> (L, *)``.
 
-    State: ``q``, ``eligibility``, ``alpha`` (eq. (40)), ``epsilon`` (eq. (41)) and ``keys``.
+    State: ``q``, ``eligibility``, ``eligibility_index``, ``alpha`` (eq. (40)), ``epsilon`` (eq. (41)) and ``keys``.
 
     Examples::
 
@@ -145,7 +179,17 @@ class QLearningAgent(Agent):
         self.action_stream = rng.stream_for(stream, rng.RANDOM_ACTION)
         shape = (learners, cfg.delta_bins, cfg.delta_dot_bins, cfg.actions)
         self.register_buffer("q", torch.full(shape, cfg.initial_q, dtype=dtype, device=device))
-        self.register_buffer("eligibility", torch.zeros(shape, dtype=dtype, device=device))
+        cells = math.prod(shape[1:])
+        self.trace_entries = cfg.trace_entries or trace_capacity(
+            cfg.gamma * cfg.lam, cfg.traces == "accumulating", dtype, cells)
+        self.trace_entries = min(self.trace_entries, cells)
+        dense = self.trace_entries == cells
+        self.register_buffer("eligibility", torch.zeros(shape if dense else (learners, self.trace_entries),
+                                                        dtype=dtype, device=device))
+        # distinct cells from the start (a slot is reused only for a cell not already live): the updates of the
+        # K entries never collide
+        self.register_buffer("eligibility_index", torch.arange(self.trace_entries, device=device).expand(
+            learners, -1).clone())
         self.register_buffer("alpha", torch.ones(learners, dtype=dtype, device=device))  # eq. (40)
         self.register_buffer("epsilon", torch.full((learners,), cfg.epsilon, dtype=dtype, device=device))  # (41)
         self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners).clone())
@@ -161,10 +205,22 @@ class QLearningAgent(Agent):
         # Greedy ties go to the smallest |u|: the table is searched in this order (a stable sort of |u|).
         self.register_buffer("_tie_order", torch.sort(self.steering.abs(), stable=True).indices, **constant)
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # a checkpoint written with the dense trace (no cells) keeps its K largest entries: by the bound of
+        # trace_capacity the others are below eps of the current one
+        dense, cells = state_dict.get(prefix + "eligibility"), prefix + "eligibility_index"
+        if dense is not None and cells not in state_dict:
+            values, index = dense.reshape(dense.shape[0], -1).topk(self.trace_entries, dim=1)
+            if self.eligibility.shape[1:] == dense.shape[1:]:  # dense here too: every cell, in order
+                values, index = dense, self.eligibility_index.clone()
+            state_dict[prefix + "eligibility"], state_dict[cells] = values, index
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def __repr__(self) -> str:
         c = self.cfg
         return (f"{type(self).__name__}(learners={self.learners}, table={tuple(self.q.shape[1:])}, "
-                f"variant={c.variant!r}, traces={c.traces!r}, gamma={c.gamma}, lam={c.lam})")
+                f"variant={c.variant!r}, traces={c.traces!r}, gamma={c.gamma}, lam={c.lam}, "
+                f"trace_entries={self.trace_entries})")
 
     # ------------------------------------------------------------------ discretisation
     def state_index(self, obs: Tensor) -> Tensor:
@@ -194,7 +250,8 @@ class QLearningAgent(Agent):
         return {**state,
                 "alpha": torch.where(mask, i.pow(-self.cfg.alpha_power), state["alpha"]),  # eq. (40)
                 "epsilon": torch.where(mask, self.cfg.epsilon / i, state["epsilon"]),  # eq. (41)
-                "eligibility": torch.where(mask.view(-1, 1, 1, 1), 0.0, state["eligibility"])}  # e_0 = 0, eq. (6)
+                "eligibility": torch.where(mask.view(-1, *[1] * (state["eligibility"].dim() - 1)), 0.0,
+                                           state["eligibility"])}  # e_0 = 0, eq. (6)
 
     def act(self, state: State, obs: Tensor, steps: Tensor) -> Tensor:
         keys = state["keys"]
@@ -206,7 +263,6 @@ class QLearningAgent(Agent):
     def learn(self, state: State, t: Transition) -> tuple[State, Tensor]:
         cfg, L = self.cfg, self.learners
         q = state["q"].reshape(L, -1, cfg.actions)
-        e = state["eligibility"].reshape(L, -1, cfg.actions)
         s = self.state_index(t.obs)
         a = self.action_index(t.action)
         q_s = q.gather(1, s.view(L, 1, 1).expand(-1, 1, cfg.actions)).squeeze(1)  # Q(s_t, ·)
@@ -221,25 +277,35 @@ class QLearningAgent(Agent):
         decay = torch.full_like(td_error, cfg.gamma * cfg.lam)
         if cfg.variant == "watkins":
             decay = torch.where(q_sa >= v_s, decay, torch.zeros_like(decay))
-        decayed = e * decay.view(L, 1, 1)
-        cells = torch.arange(e.shape[1] * cfg.actions, device=e.device)
-        pair = (cells == (s * cfg.actions + a).view(L, 1)).to(e.dtype).view_as(e)  # 1 at (s_t, a_t)
+        cells, e = state["eligibility_index"], state["eligibility"].reshape(L, -1)
+        decayed = e * decay.view(L, 1)
+        in_row = cells // cfg.actions == s.view(L, 1)  # the live entries of s_t's row
+        # (s_t, a_t)'s slot: its own if live, else the smallest decayed value's (Peng's update still reads the row)
+        cell = (s * cfg.actions + a).view(L, 1)
+        match = cells == cell
+        found = match.any(1, keepdim=True)
+        slot = torch.where(found, match.to(torch.int8).argmax(1, keepdim=True), decayed.argmin(1, keepdim=True))
+        at = torch.arange(cells.shape[1], device=cells.device) == slot
+        new_cells = torch.where(at, cell, cells)
+        decayed = torch.where(at & ~found, 0.0, decayed)  # a new entry starts from 0 (the evicted value is dropped)
+        pair = at.to(e.dtype)  # 1 at (s_t, a_t)
         if cfg.traces == "replacing":
-            visited = pair.sum(-1, keepdim=True)  # 1 on the row of s_t
+            visited = (at | in_row).to(e.dtype)  # 1 on the row of s_t
             new_e = decayed * (1 - visited) + pair
         else:
             new_e = decayed + pair
-        alpha = state["alpha"].view(L, 1, 1)
+        alpha = state["alpha"].view(L, 1)
         if cfg.variant == "peng":
             td_greedy = target - v_s  # r + γ V(s') − V(s)
-            new_q = q + alpha * (td_greedy.view(L, 1, 1) * decayed + td_error.view(L, 1, 1) * pair)
+            step = alpha * (td_greedy.view(L, 1) * decayed + td_error.view(L, 1) * pair)
         else:
-            new_q = q + alpha * td_error.view(L, 1, 1) * new_e  # eq. (7)
+            step = alpha * td_error.view(L, 1) * new_e  # eq. (7)
 
-        update = (t.active & torch.isfinite(td_error)).view(L, 1, 1)  # a non-finite TD error is never applied
-        shape = state["q"].shape
-        return {**state, "q": torch.where(update, new_q, q).view(shape),
-                "eligibility": torch.where(update, new_e, e).view(shape)}, td_error
+        update = (t.active & torch.isfinite(td_error)).view(L, 1)  # a non-finite TD error is never applied
+        new_q = q.reshape(L, -1).scatter_add(1, new_cells, torch.where(update, step, 0.0))
+        return {**state, "q": new_q.view(state["q"].shape),
+                "eligibility": torch.where(update, new_e, e).view(state["eligibility"].shape),
+                "eligibility_index": torch.where(update, new_cells, cells)}, td_error
 
     def greedy(self, state: State, obs: Tensor) -> Tensor:
         return self.steering[self._greedy(self._rows(state["q"], obs))]
