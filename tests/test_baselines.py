@@ -11,9 +11,9 @@ from conftest import agent_act, agent_begin, agent_learn, compose, read_results,
 
 from fuzzytorch import rng
 from fuzzytorch.agents import DaiAgent, DaiConfig, QLearningAgent, QLearningConfig, make_agent
-from fuzzytorch.agents.base import Transition
+from fuzzytorch.agents.base import Transition, output_and_gradients
 from fuzzytorch.agents.dai import FEATURES
-from fuzzytorch.agents.qlearning import bin_index, inner_edges
+from fuzzytorch.agents.qlearning import bin_index, inner_edges, trace_capacity
 from fuzzytorch.training import Trainer, run, to_config
 
 F64 = torch.float64
@@ -116,6 +116,70 @@ def test_episode_start_sets_alpha_and_epsilon_and_clears_the_traces_of_the_maske
     torch.testing.assert_close(agent.alpha, torch.tensor([1.0, 8 ** -0.7, 1.0], dtype=F64))  # eq. (40)
     torch.testing.assert_close(agent.epsilon, torch.tensor([0.1, 0.1 / 8, 0.1], dtype=F64))  # eq. (41)
     assert agent.eligibility.flatten(1).sum(1).tolist() == [0.0, 0.0, agent.eligibility[2].numel()]
+
+
+def test_trace_capacity_keeps_every_dropped_entry_below_eps():
+    assert trace_capacity(0.15, False, F64, 525) == 19  # §6.3's γλ in float64
+    assert trace_capacity(0.15, False, torch.float32, 525) == 9
+    for decay, accumulating in [(0.15, False), (0.15, True), (0.9, False), (0.5, True)]:
+        k = trace_capacity(decay, accumulating, F64, 10**6)
+        peak = 1 / (1 - decay) if accumulating else 1.0
+        assert decay ** k * peak < torch.finfo(F64).eps <= decay ** (k - 1) * peak  # the fewest that do
+    assert trace_capacity(0.0, False, F64, 525) == 1 and trace_capacity(1.0, False, F64, 525) == 525
+    assert trace_capacity(0.999, False, F64, 525) == 525  # the whole table: the dense trace
+    assert tuple(QLearningAgent(QLearningConfig(), 2, rng.learner_keys(0, 2), 0.5, 1).eligibility.shape) == (2, 19)
+
+
+@pytest.mark.parametrize(("variant", "traces"), list(AFTER_3))
+def test_sparse_traces_give_the_dense_traces_numbers(variant, traces):
+    # random states and actions over the whole table: nearly every tick a new cell, so entries are evicted
+    gen = torch.Generator().manual_seed(0)
+    agents = [QLearningAgent(QLearningConfig(variant=variant, traces=traces, trace_entries=n, epsilon=0.0), 3,
+                             rng.learner_keys(0, 3), max_steer=0.5, episodes=1) for n in (0, 15 * 5 * 7)]
+    assert [a.trace_entries for a in agents] == [trace_capacity(0.15, traces == "accumulating", F64, 525), 525]
+    for agent in agents:
+        start(agent, 1)  # α = 1
+    evicted = False
+    for _ in range(120):
+        o = torch.cat([torch.rand(3, 1, generator=gen) * 6 - 3, torch.rand(3, 1, generator=gen) * 4 - 2,
+                       torch.ones(3, 2)], 1).double()
+        o2 = torch.cat([o[:, :2] + 0.3 * torch.randn(3, 2, generator=gen, dtype=F64), o[:, 2:]], 1)
+        action = torch.linspace(-0.5, 0.5, 7, dtype=F64)[torch.randint(7, (3,), generator=gen)]
+        reward = torch.randn(3, generator=gen, dtype=F64)
+        for agent in agents:
+            agent_learn(agent, transition(o, action, reward, o2))
+        sparse, dense = agents
+        evicted |= bool((dense.eligibility.flatten(1) > 0).sum(1).gt(sparse.trace_entries).any())
+        torch.testing.assert_close(sparse.q, dense.q, rtol=1e-13, atol=torch.finfo(F64).eps)
+        dense_e = torch.zeros(3, 525, dtype=F64).scatter(1, sparse.eligibility_index, sparse.eligibility)
+        torch.testing.assert_close(dense_e, dense.eligibility.flatten(1), rtol=0, atol=torch.finfo(F64).eps)
+    assert evicted or variant == "watkins"  # Watkins's cuts after the random actions keep the trace short
+    assert sparse.q.abs().sum() > 0
+
+
+def test_a_dense_trace_checkpoint_loads_as_its_largest_entries():
+    dense = QLearningAgent(QLearningConfig(trace_entries=525), 2, rng.learner_keys(0, 2), 0.5, 1)
+    dense.eligibility.copy_(0.15 ** torch.arange(525, dtype=F64).view(1, 15, 5, 7).expand(2, -1, -1, -1))
+    old = {k: v for k, v in dense.state_dict().items() if k != "eligibility_index"}  # as written before the cells
+    sparse = QLearningAgent(QLearningConfig(), 2, rng.learner_keys(0, 2), 0.5, 1)
+    sparse.load_state_dict(old)
+    assert sparse.eligibility_index.tolist() == [list(range(19))] * 2
+    torch.testing.assert_close(sparse.eligibility, 0.15 ** torch.arange(19, dtype=F64).expand(2, -1), rtol=0, atol=0)
+    again = QLearningAgent(QLearningConfig(trace_entries=525), 2, rng.learner_keys(0, 2), 0.5, 1)
+    again.load_state_dict(old)
+    torch.testing.assert_close(again.eligibility, dense.eligibility, rtol=0, atol=0)
+
+
+def test_sparse_traces_train_as_the_dense_ones(small_overrides):
+    base = ["method=qlearning", "train.episodes=2", "learners=2", "train.compile=false", "eval.every=0",
+            *small_overrides, "game.max_steps=100"]
+    runs = [Trainer(to_config(compose([*base, f"method.trace_entries={n}"]))) for n in (0, 525)]
+    for trainer in runs:
+        trainer.train()
+    sparse, dense = runs
+    np.testing.assert_array_equal(sparse.capture_step, dense.capture_step)
+    assert sparse.total_steps() == dense.total_steps()
+    torch.testing.assert_close(sparse.agents["pursuer"].q, dense.agents["pursuer"].q, rtol=1e-12, atol=1e-15)
 
 
 def test_bins_follow_the_documented_edges():
@@ -225,8 +289,8 @@ def test_a_paused_tabular_run_resumes_exactly(tmp_path, small_overrides):
     assert resumed == straight
     a = torch.load(tmp_path / "straight" / "last.pt", weights_only=True)["trainer"]["agents"]["pursuer"]
     b = torch.load(tmp_path / "second" / "last.pt", weights_only=True)["trainer"]["agents"]["pursuer"]
-    assert set(a) == {"q", "eligibility", "alpha", "epsilon", "keys"}
-    for name in ("q", "eligibility", "alpha", "epsilon", "keys"):
+    assert set(a) == {"q", "eligibility", "eligibility_index", "alpha", "epsilon", "keys"}
+    for name in ("q", "eligibility", "eligibility_index", "alpha", "epsilon", "keys"):
         torch.testing.assert_close(a[name], b[name], rtol=0, atol=0)
 
 
@@ -261,6 +325,18 @@ def test_dai_critic_is_a_batched_7_21_1_network_and_learner_k_is_the_single_netw
     h = torch.sigmoid(torch.einsum("lhf,lsf->lsh", net.hidden_weight, x) + net.hidden_bias[:, None])
     torch.testing.assert_close(q, (h * net.output_weight[:, None]).sum(-1) + net.output_bias)
     assert batch.actor.consequents.abs().sum() == 0  # QLFIS's actor, K = 0
+
+
+@pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
+def test_dai_closed_form_gradients_are_autograds(activation):
+    net = dai_agent(3, seed=1, activation=activation, init_std=0.7).critic
+    x = torch.randn(3, 7, dtype=F64, generator=torch.Generator().manual_seed(2))
+    q, grads = net.output_and_gradients(x)
+    q_auto, grads_auto = output_and_gradients(net, dict(net.named_parameters()), x)  # torch.func.grad
+    torch.testing.assert_close(q, q_auto, rtol=1e-14, atol=1e-15)
+    assert grads.keys() == grads_auto.keys()
+    for name, g in grads.items():
+        torch.testing.assert_close(g, grads_auto[name], rtol=1e-13, atol=1e-15)
 
 
 def test_dai_td_lambda_moves_each_learners_weights_by_its_own_td_error():
