@@ -16,7 +16,7 @@ from torch import Tensor, nn
 
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
-from fuzzytorch.agents.base import State, output_and_gradients, sub
+from fuzzytorch.agents.base import State, sub
 from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
 
 FEATURES = ("delta", "delta_dot", "u", "sin_delta", "cos_delta", "delta_u", "delta_dot_u")
@@ -139,16 +139,32 @@ class QNetwork(nn.Module):
         if x.shape[0] != self.learners or x.shape[-1] != self.in_features:
             raise ValueError(f"expected input of shape (L={self.learners}, *, {self.in_features}), "
                              f"got {tuple(x.shape)}")
-        flat = x.reshape(self.learners, -1, self.in_features)
-        pre = torch.baddbmm(self.hidden_bias.unsqueeze(1), flat, self.hidden_weight.transpose(1, 2))
-        h = torch.sigmoid(pre) if self.activation == "sigmoid" else torch.tanh(pre)
-        q = torch.einsum("lnh,lh->ln", h, self.output_weight) + self.output_bias
+        params = {name: getattr(self, name) for name, _ in self.named_parameters()}
+        _, q = self._layers(x.reshape(self.learners, -1, self.in_features), params)
         return q.reshape(x.shape[:-1])
+
+    def _layers(self, flat: Tensor, params: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """The hidden units ``act(W₁ x + b₁)`` ``(L, N, hidden)`` and ``Q`` ``(L, N)`` for inputs ``(L, N, in)``.
+
+        Elementwise products summed rather than ``L`` batched matrix products of one row each: compiled, they fuse
+        into the tick's loops instead of calling a matrix kernel per learner."""
+        pre = params["hidden_bias"].unsqueeze(1) + (flat.unsqueeze(-2) * params["hidden_weight"].unsqueeze(1)).sum(-1)
+        h = torch.sigmoid(pre) if self.activation == "sigmoid" else torch.tanh(pre)
+        return h, (h * params["output_weight"].unsqueeze(1)).sum(-1) + params["output_bias"]
 
     def output_and_gradients(self, x: Tensor, params: dict[str, Tensor] | None = None
                              ) -> tuple[Tensor, dict[str, Tensor]]:
-        """``Q`` ``(L,)`` for inputs ``(L, in_features)`` and each learner's ``∂Q/∂φ`` (by ``torch.func``)."""
-        return output_and_gradients(self, dict(self.named_parameters()) if params is None else params, x)
+        """``Q`` ``(L,)`` for inputs ``(L, in_features)`` and each learner's ``∂Q/∂φ``, in closed form:
+        ``∂Q/∂b₂ = 1``, ``∂Q/∂w₂ = h``, ``∂Q/∂b₁ = w₂ act'(·)`` and ``∂Q/∂W₁ = (∂Q/∂b₁) xᵀ``, with
+        ``act' = h (1 − h)`` (sigmoid) or ``1 − h²`` (tanh)."""
+        params = dict(self.named_parameters()) if params is None else params
+        h, q = self._layers(x.unsqueeze(1), params)
+        h = h.squeeze(1)
+        slope = h * (1 - h) if self.activation == "sigmoid" else 1 - h * h
+        d_hidden = params["output_weight"] * slope
+        grads = {"hidden_weight": d_hidden.unsqueeze(-1) * x.unsqueeze(1), "hidden_bias": d_hidden,
+                 "output_weight": h, "output_bias": torch.ones_like(params["output_bias"])}
+        return q.squeeze(1), grads
 
     def extra_repr(self) -> str:
         return (f"learners={self.learners}, layers={self.in_features}-{self.hidden}-1, "
