@@ -14,9 +14,9 @@ Sections (``--only``):
   filled) and warm in the same process (a second trainer of the same shape, as in a sweep), wall seconds.
 - ``single``: ``python train.py`` (its defaults: one learner, 1000 episodes of case 1) as a whole process, cold and
   warm cache, against the numpy yardstick (``benchmarks/numpy_qlfis.py``) doing the same work.
-- ``comparison``: the paper's comparison, measured: classical, Q(λ)-only, Dai et al. and QLFIS × cases 1 and 2,
-  plus case 3 for each learning method, 32 learners × 1000 episodes each, as ``python train.py`` processes, two at
-  a time on two cores (``--jobs``), from an empty compile cache; total wall time.
+- ``comparison``: the paper's comparison as ``bash scripts/comparison.sh`` (every learning method × cases 1–3, 32
+  learners × 1000 episodes, and classical cases 1–2; two processes of one thread), from an empty compile cache,
+  wall time against the numpy yardstick's one-learner 1000-episode run (``--comparison-episodes`` for fewer).
 - ``scaling``: µs per learner-step against learners, rules (3, 5, 7 sets per input) and episode length; the plot
   is saved as ``benchmarks/scaling.png``.
 
@@ -52,7 +52,6 @@ from fuzzytorch.training import to_config  # noqa: E402
 from fuzzytorch.training.loop import Trainer  # noqa: E402
 
 CORES = os.cpu_count() or 1
-PAPER_METHODS = ("classical", "qlearning", "dai", "qlfis")
 
 
 def compose(overrides: list[str]):
@@ -208,38 +207,34 @@ def section_single(args: argparse.Namespace, cache: dict) -> None:
 
 # ---------------------------------------------------------------------------------------------- the comparison
 def section_comparison(args: argparse.Namespace, cache: dict) -> None:
-    learners, episodes = 32, args.comparison_episodes
-    jobs = [(case, method) for method in PAPER_METHODS for case in (1, 2)]
-    jobs += [(3, method) for method in PAPER_METHODS if method != "classical"]
-    print(f"\n## The paper's comparison, measured: {len(jobs)} runs of {learners} learners × {episodes} episodes, "
-          f"{args.jobs} at a time, empty compile cache")
+    episodes = args.comparison_episodes
+    print(f"\n## The paper's comparison: bash scripts/comparison.sh, 18 learning runs of 32 learners × {episodes} "
+          "episodes and 2 classical ones, two processes of one thread, empty compile cache; against the numpy "
+          "yardstick's one learner × 1000 episodes")
     with tempfile.TemporaryDirectory(prefix="fuzzytorch-cache-") as cache_dir, \
-            tempfile.TemporaryDirectory(prefix="fuzzytorch-sweep-") as sweep:
+            tempfile.TemporaryDirectory(prefix="fuzzytorch-comparison-") as out:
         env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache_dir)
-        pending, running, done = list(enumerate(jobs)), [], []
         start = time.perf_counter()
-        while pending or running:
-            while pending and len(running) < args.jobs:
-                n, (case, method) = pending.pop(0)
-                out = Path(sweep) / str(n)
-                cmd = [sys.executable, str(ROOT / "train.py"), f"game=case{case}", f"method={method}",
-                       f"learners={1 if method == 'classical' else learners}", f"train.episodes={episodes}",
-                       "train.progress=false", f"hydra.run.dir={out}"]
-                running.append((n, case, method, out, time.perf_counter(),
-                                subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
-            time.sleep(0.2)
-            for job in [j for j in running if j[-1].poll() is not None]:
-                running.remove(job)
-                n, case, method, out, began, proc = job
-                if proc.returncode != 0:
-                    raise RuntimeError(f"case {case} {method} failed: {proc.stderr.read().decode()[-2000:]}")
-                results = json.loads((out / "results.json").read_text())
-                done.append((case, method, time.perf_counter() - began, results))
-                print(f"  case {case} {method:<10} {time.perf_counter() - began:7.1f} s wall: learning "
-                      f"{results['learning_time_s']:6.1f} s, compile {results['compile_time_s']:5.1f} s, "
-                      f"{results['steps']:>9,} learner-steps", flush=True)
-        total = time.perf_counter() - start
-    print(f"  total: {total:.0f} s ({total / 60:.1f} min) for all {len(jobs)} runs")
+        proc = subprocess.run(["bash", str(ROOT / "scripts" / "comparison.sh"), out, f"train.episodes={episodes}"],
+                              env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - start
+        if proc.returncode:
+            print(f"  comparison.sh exited {proc.returncode}: {proc.stderr.strip()[-2000:]}")
+        learning = 0.0
+        for path in sorted(Path(out).glob("*/results.json")):
+            r = json.loads(path.read_text())
+            learning += r["learning_time_s"]
+            print(f"  {path.parent.name:<22} learning {r['learning_time_s']:6.1f} s, compile "
+                  f"{r['compile_time_s']:5.1f} s, {r['steps']:>10,} learner-steps", flush=True)
+    start = time.perf_counter()
+    NumpyQLFIS(case=1, episodes=1000, eval_every=25).train()
+    yardstick = time.perf_counter() - start
+    print(f"  comparison.sh: {wall:.0f} s wall ({learning:.0f} s of learning over both processes); the yardstick's "
+          f"1000 episodes: {yardstick:.1f} s; ratio {wall / yardstick:.1f} (target ≤ 10)")
+    if episodes < 1000:  # learning grows at most linearly with the episodes (they shorten once the pursuer captures)
+        bound = wall + learning / 2 * (1000 / episodes - 1)
+        print(f"  at 1000 episodes at most {bound:.0f} s (the learning time × {1000 / episodes:g} on two processes): "
+              f"ratio ≤ {bound / yardstick:.1f}")
 
 
 # ---------------------------------------------------------------------------------------------- scaling
@@ -307,14 +302,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer points and shorter timings")
     parser.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS))
-    parser.add_argument("--jobs", type=int, default=CORES, help="comparison runs at a time")
+    parser.add_argument("--comparison-episodes", type=int, default=None,
+                        help="episodes of each comparison run (default 1000, --quick 100)")
     args = parser.parse_args()
     quick = args.quick
     args.seconds = 1.5 if quick else 4.5
     args.learners = [1, 64, 1024] if quick else [1, 64, 1024, 4096]
     args.compile_learners = [1] if quick else [1, 32, 1024]
     args.single_episodes = 200 if quick else 1000
-    args.comparison_episodes = 100 if quick else 1000
+    args.comparison_episodes = args.comparison_episodes or (100 if quick else 1000)
     args.scale_learners = [1, 64, 1024] if quick else [1, 16, 64, 256, 1024, 4096]
     args.rules_learners = 256
     args.length_learners = 64
