@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The README's results: every method x cases 1-3, 32 learners x 1000 episodes, one run at a time (about 45 min on
-# 2 cores with another job beside it), then the evader-with-distance runs and the report.
+# The README's results: the comparison (scripts/comparison.sh: every method x cases 1-3, 32 learners x 1000
+# episodes, two runs at a time), then the evader-with-distance runs, the SB3 baselines and the report in docs/results.
 #   bash scripts/final_sweep.sh [runs dir]        (default: runs)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,11 +10,7 @@ D=$OUT/distance
 r() { name=$1; shift; [ -f "$name/results.json" ] && return 0
       python train.py "$@" learners=32 train.progress=false hydra.run.dir="$name" > "$name.log" 2>&1; }
 mkdir -p "$F" "$D"
-r "$F/classical_case1" method=classical game=case1
-r "$F/classical_case2" method=classical game=case2
-for m in qlfis qlfis_robust dai qlearning facl rgfacl; do
-  for c in case1 case2 case3; do r "$F/${m}_$c" method=$m game=$c; done
-done
+bash scripts/comparison.sh "$F" || echo "final_sweep: some comparison runs failed (above); going on" >&2
 # §8's future work: the evader that sees the distance D (README, "The evader that learns when to turn")
 for m in qlfis qlfis_robust; do
   r "$D/${m}_case3_distance_evader" method=$m game=case3_distance game.learners=evader
