@@ -3,13 +3,14 @@
     python benchmarks/run.py                     # everything, ~40 min on 2 cores
     python benchmarks/run.py --quick             # fewer points, shorter timings
     python benchmarks/run.py --only ticks single
+    python benchmarks/run.py --only ticks --methods qlearning dai --learners 1024
 
 Sections (``--only``):
 
 - ``ticks``: full training of every method the engine runs (actor, critic, traces, game, episode restarts; no
   selection games) at L = 1, 64, 1024, 4096 learners, compiled (and eager at small L): µs per tick, learner-steps/s,
-  the compile's wall time.  One thread below 256 learners, as ``fuzzytorch.training.run`` does; both thread counts
-  from 1024 on.
+  the compile's wall time, and each rate as a multiple of the numpy yardstick's (target: 200× at 1024 learners).
+  One thread below 256 learners, as ``fuzzytorch.training.run`` does; both thread counts from 1024 on.
 - ``compile``: the compile of one configuration cold (an empty compile cache), warm in a new process (the cache
   filled) and warm in the same process (a second trainer of the same shape, as in a sweep), wall seconds.
 - ``single``: ``python train.py`` (its defaults: one learner, 1000 episodes of case 1) as a whole process, cold and
@@ -113,26 +114,38 @@ def training_rate(method: str, learners: int, seconds: float, compiled: bool = T
     return Rate(method, learners, compiled, threads, best * learners * 1e6, 1 / best, compile_s)
 
 
-def fmt_rate(r: Rate) -> str:
+def fmt_rate(r: Rate, yardstick: float | None = None) -> str:
     how = "compiled" if r.compiled else "eager"
     compiled = f"  first call (compile) {r.compile_s:5.1f} s" if r.compiled else ""
+    ratio = f" ({r.steps_per_s / yardstick:5.0f}× numpy)" if yardstick else ""
     return (f"  {r.method:<10} {how:<8} L={r.learners:<5} {r.threads} thr {r.us_per_tick:11.1f} µs/tick "
-            f"{r.us_per_learner_step:8.3f} µs/learner-step {r.steps_per_s:12,.0f} learner-steps/s{compiled}")
+            f"{r.us_per_learner_step:8.3f} µs/learner-step {r.steps_per_s:12,.0f} learner-steps/s{ratio}{compiled}")
+
+
+def yardstick_rate(episodes: int = 100) -> float:
+    """The numpy yardstick's learner-steps per second of CPU time (one learner, case 1, no selection games)."""
+    start = time.process_time()
+    records = NumpyQLFIS(case=1, episodes=episodes, eval_every=0).train()
+    return records.steps / (time.process_time() - start)
 
 
 def section_ticks(args: argparse.Namespace, cache: dict) -> None:
     print("\n## Training speed per method (case 1; selection games off; CPU time)")
-    for method in engine_methods():
+    yardstick = yardstick_rate()
+    print(f"  numpy yardstick (benchmarks/numpy_qlfis.py, one learner): {yardstick:,.0f} learner-steps/s; the target "
+          f"at 1024 learners is 200× that, {200 * yardstick:,.0f}", flush=True)
+    cache["yardstick"] = yardstick
+    for method in args.methods or engine_methods():
         for learners in args.learners:
             if learners <= 64 and method == "qlfis":
                 eager = training_rate(method, learners, args.seconds, compiled=False)
                 print(fmt_rate(eager), flush=True)
             rate = training_rate(method, learners, args.seconds)
             cache[(method, learners, rate.threads)] = rate
-            print(fmt_rate(rate), flush=True)
+            print(fmt_rate(rate, yardstick), flush=True)
             if learners >= 1024:
                 other = training_rate(method, learners, args.seconds, threads=1 if rate.threads > 1 else CORES)
-                print(fmt_rate(other), " (the other thread count)", flush=True)
+                print(fmt_rate(other, yardstick), " (the other thread count)", flush=True)
 
 
 # ---------------------------------------------------------------------------------------------- compile times
@@ -302,12 +315,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer points and shorter timings")
     parser.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS))
+    parser.add_argument("--methods", nargs="+", default=None, help="the methods of the ticks section (default: all)")
+    parser.add_argument("--learners", nargs="+", type=int, default=None, help="the learner counts of the ticks section")
     parser.add_argument("--comparison-episodes", type=int, default=None,
                         help="episodes of each comparison run (default 1000, --quick 100)")
     args = parser.parse_args()
     quick = args.quick
     args.seconds = 1.5 if quick else 4.5
-    args.learners = [1, 64, 1024] if quick else [1, 64, 1024, 4096]
+    args.learners = args.learners or ([1, 64, 1024] if quick else [1, 64, 1024, 4096])
     args.compile_learners = [1] if quick else [1, 32, 1024]
     args.single_episodes = 200 if quick else 1000
     args.comparison_episodes = args.comparison_episodes or (100 if quick else 1000)
