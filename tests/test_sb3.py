@@ -10,6 +10,7 @@ import inspect
 import json
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,8 +165,12 @@ def test_each_learner_plays_its_trainers_training_starts(sb3):
     assert seen == starts[1][:3]
 
 
-def test_ppo_run_writes_the_trainers_results_and_learner_k_is_seed_plus_k(sb3, tmp_path):
+def test_ppo_run_writes_the_trainers_results_and_learner_k_is_seed_plus_k(sb3, tmp_path, monkeypatch):
+    elsewhere = tmp_path / "system_tmp"  # SB3's default logger would make a folder here on every learn
+    elsewhere.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(elsewhere))
     results = run(compose([*TINY_PPO, "learners=2", "seed=4"]), tmp_path / "batch")
+    assert list(elsewhere.glob("SB3-*")) == []  # the run writes into its directory only (torch keeps its caches there)
     assert set(results) == RESULT_KEYS
     assert (results["method"], results["learners"], results["episodes"]) == ("ppo", 2, 6)
     learned = [r for r in results["evaluation"] if r["pursuer"] == "learned"]

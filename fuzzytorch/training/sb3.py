@@ -36,6 +36,7 @@ import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from torch import nn
 
 from fuzzytorch._io import write_text, write_with
@@ -168,6 +169,9 @@ def run_sb3(cfg: Any, out_dir: str | Path) -> dict:
         env = make_env(cfg, role, starts[k])
         model = algorithm("MlpPolicy", env, seed=cfg.seed + k, device=cfg.device, verbose=0,
                           **cfg.method.sb3_kwargs())
+        # SB3's default logger makes a folder of its own in the system's temporary directory on every learn: the run
+        # writes only into its directory, and the trainer keeps the books.
+        model.set_logger(Logger(folder=None, output_formats=[]))
         bookkeeping = Bookkeeping(trainer, role, k, rounds)
         start = time.perf_counter()
         model.learn(total_timesteps=E * trainer.game.max_steps, callback=bookkeeping)
