@@ -4,6 +4,7 @@
 #
 #   bash scripts/comparison.sh OUT                      # the full comparison
 #   bash scripts/comparison.sh OUT train.episodes=100   # overrides for every run (here a shorter one)
+#   CASES="case1" METHODS="qlfis dai" bash scripts/comparison.sh OUT   # a part of it (classical where its case is)
 #
 # Each run is `python train.py` in its own directory OUT/<method>_<case> (its output in OUT/<method>_<case>.log),
 # two at a time (JOBS=2 by default, the cores of this machine), each process on one thread. Separate processes and
@@ -35,11 +36,15 @@ run() {  # run NAME OVERRIDE...: one train.py run; its name goes to FAILED if it
   [ $code -eq 0 ] || echo "$name (exit $code, see $OUT/$name.log)" >> "$FAILED"
 }
 
-RUNS=()  # the longest first (case 3 trains both players), so that the two processes finish together
-for c in case3 case2 case1; do
-  for m in dai qlearning qlfis qlfis_robust rgfacl facl; do RUNS+=("${m}_$c method=$m game=$c"); done
+CASES=${CASES:-case3 case2 case1}  # the longest first (case 3 trains both players): the two processes end together
+METHODS=${METHODS:-dai qlearning qlfis qlfis_robust rgfacl facl}
+RUNS=()
+for c in $CASES; do
+  for m in $METHODS; do RUNS+=("${m}_$c method=$m game=$c"); done
 done
-RUNS+=("classical_case1 method=classical game=case1" "classical_case2 method=classical game=case2")
+for c in $CASES; do
+  [ "$c" = case3 ] || RUNS+=("classical_$c method=classical game=$c")  # the classical pursuer has no case 3
+done
 
 start=$(date +%s)
 for spec in "${RUNS[@]}"; do

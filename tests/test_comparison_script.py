@@ -60,3 +60,11 @@ def test_comparison_runs_every_configuration_and_names_the_failure(tmp_path):
     calls.unlink()
     assert comparison().returncode == 1  # a second call runs only what has no results
     assert [line.split()[0] for line in calls.read_text().splitlines()] == ["dai_case2"]
+
+    calls.unlink()
+    part = subprocess.run(["bash", str(ROOT / "scripts" / "comparison.sh"), str(tmp_path / "part")],
+                          env={**env, "CASES": "case1", "METHODS": "qlfis dai"}, capture_output=True, text=True,
+                          timeout=60)
+    assert part.returncode == 0, part.stderr
+    assert sorted(line.split()[0] for line in calls.read_text().splitlines()) == [
+        "classical_case1", "dai_case1", "qlfis_case1"]
