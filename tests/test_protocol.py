@@ -15,8 +15,8 @@ import fuzzytorch.agents.inputs
 import fuzzytorch.games.two_cars
 from fuzzytorch import rng
 from fuzzytorch.agents import FACLAgent, FACLConfig, QLFISConfig
+from fuzzytorch.agents.actor_critic import configured_inputs, state_sets
 from fuzzytorch.agents.inputs import even_sets, fuzzy_inputs
-from fuzzytorch.agents.qlfis import configured_inputs, state_sets
 from fuzzytorch.games import PursuitEvasion, classical_policies
 from fuzzytorch.games.protocol import Box, Discrete, Game, select
 from fuzzytorch.games.two_cars import TwoCarGame

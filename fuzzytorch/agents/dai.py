@@ -1,6 +1,6 @@
 """Dai, Li & Rad (2005), the paper's ref. [19], as compared in §6.3: QLFIS with a neural network for the critic.
 
-The actor is QLFIS's fuzzy controller (:func:`fuzzytorch.agents.qlfis.build_fuzzy_actor`), initialised and tuned
+The actor is QLFIS's fuzzy controller (:func:`fuzzytorch.agents.actor_critic.build_fuzzy_actor`), initialised and tuned
 the same way (eq. (31)); the critic that estimates Q(s, a) is a 7-21-1 network instead of a fuzzy system, tuned by
 the same TD(λ) (eqs. (5), (6), (30)) with the same γ, λ and η schedule (eq. (38)).  The exploration noise is
 σ_n = 0.1 / i (§6.3).  Only the critic differs, so :class:`DaiAgent` overrides QLFIS's critic and nothing else.
@@ -9,7 +9,7 @@ the same TD(λ) (eqs. (5), (6), (30)) with the same γ, λ and η schedule (eq. 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
@@ -17,13 +17,13 @@ from torch import Tensor, nn
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents.base import State, output_and_gradients, sub
-from fuzzytorch.agents.qlfis import QLFISAgent, QLFISConfig
+from fuzzytorch.agents.qlfis import QLFISAgent, QLFISOptions
 
 FEATURES = ("delta", "delta_dot", "u", "sin_delta", "cos_delta", "delta_u", "delta_dot_u")
 
 
 @dataclass
-class DaiConfig:
+class DaiConfig(QLFISOptions):
     """Hyper-parameters of the Dai et al. baseline; those shared with QLFIS keep QLFIS's meaning and defaults.
 
     §6.3: "the same values for the parameters of the NN [...] 7-21-1 nodes.  The RL parameters and the initial
@@ -38,10 +38,9 @@ class DaiConfig:
     steering angle depends on the state.
 
     Attributes:
-        gamma, lam, critic_lr_start, critic_lr_end, actor_lr_start, actor_lr_end, n_mfs, tune_inputs,
-            bootstrap_on_truncation, delta_range, delta_dot_range, mf_overlap, initial_consequents, actor_signal,
-            actor_action, actor_output, bound_consequents, actor_warmup, symmetry: as in
-            :class:`~fuzzytorch.agents.qlfis.QLFISConfig` (η of eq. (38) now tunes the network).
+        (QLFIS's): γ, λ, η and ξ and their schedules, the actor's sets and initial consequents, and the departures
+            from the printed method: :class:`~fuzzytorch.agents.qlfis.QLFISOptions` (η of eq. (38) now tunes the
+            network; ``symmetry`` "none" or "actor": the network has no mirror rules).
         exploration_std, exploration_decay: σ_n = 0.1, divided by the episode i ("inverse_episode").
         hidden_units: the hidden layer (21).
         activation: of the hidden layer: "sigmoid" (the logistic unit of the 7-21-1 networks of the time) or
@@ -52,35 +51,15 @@ class DaiConfig:
     """
 
     name: str = "dai"
-    gamma: float = 0.95
-    lam: float = 0.9
-    critic_lr_start: float = 0.1
-    critic_lr_end: float = 0.01
-    actor_lr_start: float = 0.01
-    actor_lr_end: float = 0.001
     exploration_std: float = 0.1
     exploration_decay: str = "inverse_episode"
-    n_mfs: int = 3
-    bootstrap_on_truncation: bool = True
-    tune_inputs: bool = True
-    delta_range: float = 1.0
-    delta_dot_range: float = 2.0
-    mf_overlap: float = 0.75
-    initial_consequents: float = 0.0
-    actor_signal: str = "td_error"
-    actor_action: str = "exploring"
-    actor_output: str = "linear"
-    bound_consequents: bool = False
-    actor_warmup: int = 0
-    symmetry: str = "none"
     hidden_units: int = 21
     activation: str = "sigmoid"
     init_std: float = 0.1
     delta_dot_scale: float = 2.0
 
     def __post_init__(self) -> None:
-        shared = {f.name for f in fields(QLFISConfig)} - {"name"}
-        QLFISConfig(**{k: v for k, v in vars(self).items() if k in shared})  # the shared checks, same messages
+        super().__post_init__()
         p = "method"
         check_choice(p, "symmetry", self.symmetry, ("none", "actor"))  # the network critic has no mirror rules
         check_range(p, "hidden_units", self.hidden_units, 1, 10_000)
@@ -166,16 +145,15 @@ class DaiAgent(QLFISAgent):
     def __init__(self, cfg: DaiConfig, learners: int, keys: Tensor, max_steer: float, episodes: int,
                  dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu",
                  stream: int = rng.EXPLORATION) -> None:
-        self._critic_keys, self._critic_stream = keys, rng.stream_for(stream, rng.CRITIC_INIT)
+        # Dai's network sees its seven fixed features: no distance input, no inputs from an observation space
         super().__init__(cfg, learners, keys, max_steer, episodes, dtype, device, stream)
 
-    def _build_critic(self, cfg: DaiConfig, learners: int, max_steer: float, dtype: torch.dtype,
-                      device: torch.device | str, inputs: object = None) -> QNetwork:
-        # Dai's network sees its seven fixed features; it is not registered for game.distance_input
-        return QNetwork(len(FEATURES), cfg.hidden_units, learners, self._critic_keys, self._critic_stream,
-                        cfg.init_std, cfg.activation, dtype, device)
+    def build_critic(self, keys: Tensor, dtype: torch.dtype, device: torch.device | str) -> QNetwork:
+        return QNetwork(len(FEATURES), self.cfg.hidden_units, self.learners, keys,
+                        rng.stream_for(self.stream, rng.CRITIC_INIT), self.cfg.init_std, self.cfg.activation, dtype,
+                        device)
 
-    def _critic_trained(self) -> tuple[str, ...]:
+    def critic_parameters(self) -> tuple[str, ...]:
         return tuple(name for name, _ in self.critic.named_parameters())
 
     def features(self, obs: Tensor, action: Tensor) -> Tensor:

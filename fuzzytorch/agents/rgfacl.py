@@ -26,7 +26,7 @@ import torch
 from torch import Tensor
 
 from fuzzytorch.agents.base import State, Transition
-from fuzzytorch.agents.facl import FACLAgent, FACLConfig, one_step_td_error
+from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 
 
 @dataclass
@@ -52,15 +52,15 @@ class RGFACLAgent(FACLAgent):
     Args: as :class:`~fuzzytorch.agents.facl.FACLAgent` (``cfg`` an :class:`RGFACLConfig`).
     """
 
-    def critic_step(self, critic: State, t: Transition, final: Tensor) -> tuple[Tensor, State]:
+    def critic_step(self, critic: State, t: Transition) -> tuple[Tensor, State]:
         """``Δ`` and the residual-gradient direction ``∂V(s)/∂φ − γ ∂V(s')/∂φ`` (``−∂(½Δ²)/∂φ / Δ``), with the
-        ``γ`` term 0 where ``final`` (capture), as ``V(s')`` is."""
+        ``γ`` term 0 where the TD error takes ``V(s') = 0`` (capture, :meth:`terminal`)."""
         value, grads = self.critic.output_and_gradients(self.inputs(t.obs), critic)
         next_value, next_grads = self.critic.output_and_gradients(self.inputs(t.next_obs), critic)
-        td_error = one_step_td_error(t.reward, self.cfg.gamma, final, next_value, value)
-        discount = torch.where(final, torch.zeros_like(value), torch.full_like(value, self.cfg.gamma))
+        td_error = self.td_target(t, next_value) - value
+        discount = torch.where(self.terminal(t), torch.zeros_like(value), torch.full_like(value, self.cfg.gamma))
         direction = {}
-        for name in self.trained:
+        for name in self.critic_trained:
             gamma = discount.view(-1, *([1] * (grads[name].dim() - 1)))
             direction[name] = grads[name] - gamma * next_grads[name]  # the residual gradient
         return td_error, direction

@@ -18,9 +18,9 @@ from torch import Tensor
 
 from fuzzytorch import rng
 from fuzzytorch.agents import METHODS, make_agent
+from fuzzytorch.agents.actor_critic import configured_inputs
 from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
-from fuzzytorch.agents.qlfis import configured_inputs
 from fuzzytorch.games.protocol import Box, select
 from fuzzytorch.training.config import Config
 from fuzzytorch.training.engine import Engine, write_into
@@ -48,7 +48,8 @@ def build_agent(cfg: Config, role: str, game, keys: Tensor, dtype: torch.dtype, 
                 ) -> Agent:
     """The agent that plays ``role`` of ``game`` (a game of the protocol): the method's learner if the role learns,
     else the game's strategy for it (``cfg.game.strategies``).  A fuzzy method's inputs come from the role's
-    observation space (:func:`~fuzzytorch.agents.qlfis.configured_inputs`), its action bound from the action space."""
+    observation space (:func:`~fuzzytorch.agents.actor_critic.configured_inputs`), its action bound from the action
+    space."""
     strategies = cfg.game.strategies(game) if strategies is None else strategies
     if cfg.method.name == "classical" or role not in cfg.game.learning_roles:
         if role not in strategies:
