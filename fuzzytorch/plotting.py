@@ -7,6 +7,7 @@ from typing import Any
 import torch
 
 from fuzzytorch.nn import TSK, default_mf_labels
+from fuzzytorch.nn import functional as F
 
 
 def plot_memberships(tsk: TSK, learner: int | None = None, axes: Any = None, label_prefix: str = "",
@@ -26,10 +27,11 @@ def plot_memberships(tsk: TSK, learner: int | None = None, axes: Any = None, lab
     import matplotlib.pyplot as plt
 
     mf = tsk.antecedent
-    centers, widths = mf.centers.detach().cpu(), mf.widths.detach().cpu()
+    centers, sigmas = mf.centers.detach().cpu(), mf.sigmas.detach().cpu()
     if tsk.learners is not None:
         learner = 0 if learner is None else learner
-        centers, widths = centers[learner], widths[learner]
+        centers, sigmas = centers[learner], sigmas[learner]
+    widths = F.positive(sigmas)
     if axes is None:
         fig, axes = plt.subplots(1, tsk.in_features, figsize=(4.5 * tsk.in_features, 3.2), squeeze=False)
         axes = axes[0]
@@ -39,9 +41,9 @@ def plot_memberships(tsk: TSK, learner: int | None = None, axes: Any = None, lab
         low = float((centers[i] - span * widths[i]).min())
         high = float((centers[i] + span * widths[i]).max())
         x = torch.linspace(low, high, 400, dtype=torch.float64)
+        mu = F.gaussian_log_memberships(x.unsqueeze(-1), centers[i:i + 1], sigmas[i:i + 1]).exp()[:, 0]  # eq. (10)
         for j in range(tsk.n_mfs):
-            mu = torch.exp(-(((x - centers[i, j]) / widths[i, j]) ** 2))  # eq. (10)
-            ax.plot(x, mu, style, label=f"{label_prefix}{labels[j]}")
+            ax.plot(x, mu[:, j], style, label=f"{label_prefix}{labels[j]}")
         ax.set_xlabel(tsk.input_names[i])
         ax.set_ylabel("membership")
         ax.set_ylim(0, 1.05)

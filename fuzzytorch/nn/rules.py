@@ -105,7 +105,7 @@ class GridRuleBase(nn.Module):
 
     def normalized(self, log_memberships: Tensor) -> Tensor:
         """Normalised firing strengths of eq. (12), a softmax over the log firing strengths."""
-        return torch.softmax(self(log_memberships), dim=-1)  # eq. (12)
+        return F.normalized_firing(self(log_memberships))  # eq. (12)
 
     def incidence(self, dtype: torch.dtype | None = None) -> Tensor:
         """One-hot ``(R, N * S)`` matrix: entry ``(r, i * S + j)`` is 1 when rule ``r`` uses set ``j`` of input ``i``
