@@ -11,7 +11,7 @@ import pytest
 import yaml
 from conftest import ROOT, read_results, run_train_py
 
-from fuzzytorch.training.command import check_command_line
+from fuzzytorch.training.command import check_command_line, hydra_flags, main
 
 CONF = ROOT / "conf"
 
@@ -85,3 +85,35 @@ def test_the_run_directory_says_what_ran_and_a_refused_run_leaves_it_alone(tmp_p
     assert proc.returncode == 2 and "already holds another run" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert {p.name: p.read_bytes() for p in (out / ".hydra").iterdir()} == before
+
+
+@pytest.mark.parametrize(("argv", "kind", "overrides"), [
+    (["--cfg", "job", "learners=2"], "print", ["learners=2"]),
+    (["--info"], "print", []),
+    (["--help", "+foo=1"], "print", ["+foo=1"]),
+    (["-m", "seed=0,1"], "run", ["-m", "seed=0,1"]),
+    (["--config-name", "other"], "hydra", []),
+])
+def test_hydra_flags_are_told_apart_from_overrides(argv, kind, overrides):
+    assert hydra_flags(argv) == (kind, overrides)
+
+
+def test_cfg_job_prints_the_configuration_that_would_run(monkeypatch, capsys, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["train.py", "--cfg", "job", "train.episodes=5", "method=facl"])
+    main(CONF)
+    printed = yaml.safe_load(capsys.readouterr().out)
+    assert (printed["train"]["episodes"], printed["method"]["name"]) == (5, "facl")
+    assert list(tmp_path.iterdir()) == []  # nothing written, no run directory
+
+
+@pytest.mark.parametrize("flags", [["--cfg", "job"], ["--info", "config"], ["--help"]])
+def test_a_bad_key_beside_hydras_flags_is_one_line(flags, monkeypatch, capsys, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["train.py", *flags, "+train.epsiodes=5"])
+    with pytest.raises(SystemExit) as stop:
+        main(CONF)
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == ("train.py: invalid configuration: train.epsiodes is not a setting; did you "
+                                       "mean train.episodes?\n")
+    assert list(tmp_path.iterdir()) == []

@@ -87,9 +87,11 @@ def _jobs(overrides: list[str], multirun: bool) -> list[list[str]]:
     return jobs
 
 
-def check_command_line(argv: list[str], config_dir: Path) -> tuple[str | None, str | None]:
-    """Check ``train.py``'s arguments before Hydra runs.  Returns ``(error, run_dir)``: the one-line refusal (or
-    None), and the run directory Hydra will use (None for a sweep, or where it cannot be known here)."""
+def check_command_line(argv: list[str], config_dir: Path, run_directory: bool = True
+                       ) -> tuple[str | None, str | None]:
+    """Check ``train.py``'s overrides (and ``-m``) before Hydra runs.  Returns ``(error, run_dir)``: the one-line
+    refusal (or None), and the run directory Hydra will use (None for a sweep, or where it cannot be known here).
+    ``run_directory=False``: the composition only, for a command that prints and runs nothing (``--cfg job``)."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf import OmegaConf, open_dict
@@ -121,7 +123,7 @@ def check_command_line(argv: list[str], config_dir: Path) -> tuple[str | None, s
             return explain(error, config_dir), None
         except ValueError as error:
             return f"invalid configuration: {error}", None
-        if not multirun:
+        if not multirun and run_directory:
             try:
                 run_dir = str(OmegaConf.select(hydra, "run.dir"))
             except OmegaConfBaseException:  # interpolations only Hydra's job resolves
@@ -197,16 +199,34 @@ def job(cfg: Any) -> None:
         sys.exit(code)
 
 
+def hydra_flags(argv: list[str]) -> tuple[str, list[str]]:
+    """What ``train.py``'s arguments ask of Hydra: ``("run", argv)`` for a run or a sweep (``-m``), ``("print",
+    overrides)`` for a flag that prints and runs nothing (``--help``, ``--hydra-help``, ``--cfg job``,
+    ``--info``), ``("hydra", [])`` for one whose configuration or meaning only Hydra knows
+    (``--config-name``, ``--config-path``, ``--config-dir``, ``--shell-completion``, ``--experimental-rerun``).
+    Parsed by Hydra's own argument parser (a bad flag: its usage message and exit code 2; ``--version`` prints
+    Hydra's version and exits there)."""
+    from hydra._internal.utils import get_args_parser
+
+    args = get_args_parser().parse_args(argv)
+    if args.config_path or args.config_name or args.config_dir or args.shell_completion or args.experimental_rerun:
+        return "hydra", []
+    if args.help or args.hydra_help or args.cfg or args.info:
+        return "print", list(args.overrides)
+    return "run", [*(["-m"] if args.multirun else []), *args.overrides]
+
+
 def main(config_dir: str | Path) -> None:
-    """``python train.py [overrides]``: check the command line (one line and exit 2 for a bad one), then let Hydra
-    run :func:`job` with the configuration in ``config_dir``."""
+    """``python train.py [flags] [overrides]``: check the command line (one line and exit 2 for a bad one; for a
+    flag of Hydra's that only prints, the overrides' composition), then let Hydra run :func:`job` (or answer its
+    flag) with the configuration in ``config_dir``."""
     import hydra
 
     config_dir = Path(config_dir).resolve()
     argv = sys.argv[1:]
-    flags = [a for a in argv if a.startswith("-") and a not in ("-m", "--multirun")]
-    if not flags:  # Hydra's own flags (--help, --cfg, -c, ...) go to Hydra unchecked
-        error, run_dir = check_command_line(argv, config_dir)
+    kind, overrides = hydra_flags(argv)
+    if kind != "hydra":
+        error, run_dir = check_command_line(overrides, config_dir, run_directory=kind == "run")
         if error is not None:
             print(f"train.py: {error}", file=sys.stderr)
             sys.exit(2)
@@ -218,4 +238,3 @@ def main(config_dir: str | Path) -> None:
                 sys.argv.append(f"hydra.run.dir={hydra_value(run_dir)}")
     register_configs()
     hydra.main(version_base="1.3", config_path=str(config_dir), config_name="config")(job)()
-
