@@ -9,7 +9,7 @@ import pytest
 import torch
 from conftest import agent_act, agent_begin, agent_learn, compose, read_results, run_train_py
 
-from fuzzytorch import rng
+from fuzzytorch import paper, rng
 from fuzzytorch.agents import DaiAgent, DaiConfig, QLearningAgent, QLearningConfig, make_agent
 from fuzzytorch.agents.base import Transition
 from fuzzytorch.agents.dai import FEATURES
@@ -274,7 +274,8 @@ def test_dai_td_lambda_moves_each_learners_weights_by_its_own_td_error():
     grads = torch.autograd.grad(q.sum(), list(agent.critic.parameters()))
     with torch.no_grad():
         state = agent.state()
-        target = torch.tensor([0.5, -0.2, 0.1], dtype=F64) + 0.95 * agent.q(state, o2, agent.u(state, o2))
+        next_q = agent.q(state, o2, agent.u(state, o2))
+        target = torch.tensor([0.5, -0.2, 0.1], dtype=F64) + paper.QLFIS["gamma"] * next_q
     active = torch.tensor([True, True, False])
     td = agent_learn(agent, transition(o, a, [0.5, -0.2, 0.1], o2, active=active))
     torch.testing.assert_close(td, (target - q).detach())

@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import fuzzytorch.games
+from fuzzytorch import paper
 from fuzzytorch.games import ENV_ID, PursuitEvasionEnv, PursuitEvasionParallelEnv
 
 
@@ -38,7 +39,7 @@ def test_reimport_does_not_register_twice():
 
 def test_the_env_reproduces_table_ii_with_the_classical_learner():
     times = []
-    for start in [(-6, 7), (-7, -7), (2, 4), (3, -8)]:
+    for start in paper.EVALUATION_STARTS[1]:
         env = gym.make(ENV_ID, case=1, player="pursuer", evader_start=start)
         obs, info = env.reset(seed=0)
         assert info["evader_start"] == start
@@ -51,7 +52,7 @@ def test_the_env_reproduces_table_ii_with_the_classical_learner():
                 break
         assert terminated and not truncated
         times.append(info["capture_time"])
-    assert times == [9.6, 10.4, 4.5, 8.5]
+    assert times == list(paper.CAPTURE_TIMES[1]["classical"].values())
 
 
 def test_the_evader_env_plays_against_the_classical_pursuer():

@@ -11,16 +11,16 @@ import torch
 from conftest import agent_begin, agent_learn, compose
 from test_engine import CAPTURE_RADIUS, MAX_STEPS, START_EXTENT, TICKS, assert_same_training
 
-from fuzzytorch import rng
+from fuzzytorch import paper, rng
 from fuzzytorch.agents import FACLAgent, FACLConfig, RGFACLAgent, RGFACLConfig
 from fuzzytorch.agents.base import Transition
 from fuzzytorch.training import Trainer, run, to_config
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
 
 F64 = torch.float64
-GAMMA = 0.95
+GAMMA, SIGMA = paper.QLFIS["gamma"], paper.QLFIS["exploration_std"]  # §6.2, FACL's defaults
 ALPHA, BETA = 0.1 - 0.09 * 1 / 10, 0.01 - 0.009 * 1 / 10  # eqs. (38), (39) in episode 1 of 10
-TABLE_II = {(-6.0, 7.0): 9.6, (-7.0, -7.0): 10.4, (2.0, 4.0): 4.5, (3.0, -8.0): 8.5}
+TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
 
 
 @pytest.fixture(autouse=True)
@@ -94,7 +94,7 @@ def test_facl_step_by_hand(actor_update):
     delta = REWARD + GAMMA * dot(phi2, CRITIC) - dot(phi, CRITIC)
     assert td.tolist() == pytest.approx([delta, delta], abs=1e-14)
     for k, n in enumerate(NOISE[:2]):
-        signal = math.copysign(1.0, delta * n) if actor_update == "sign" else delta * n / 0.08
+        signal = math.copysign(1.0, delta * n) if actor_update == "sign" else delta * n / SIGMA
         assert consequents(agent, "critic")[k].tolist() == pytest.approx(
             [c + ALPHA * delta * p for c, p in zip(CRITIC, phi, strict=True)], abs=1e-14)
         assert consequents(agent, "actor")[k].tolist() == pytest.approx(
@@ -164,7 +164,7 @@ def test_rgfacl_moves_every_parameter_along_its_autograd_gradient(actor_update):
                                        torch.zeros(3, dtype=torch.bool), torch.ones(3, dtype=torch.bool)))
     torch.testing.assert_close(td, delta.detach(), rtol=0, atol=1e-14)
     assert len(set(td.tolist())) == 3
-    signal = torch.sign(delta * noise) if actor_update == "sign" else delta * noise / 0.08
+    signal = torch.sign(delta * noise) if actor_update == "sign" else delta * noise / SIGMA
     for (name, p), g in zip(critic.items(), critic_grads, strict=True):
         torch.testing.assert_close(p.detach(), before[name] - ALPHA * g, rtol=0, atol=1e-13, msg=name)
     for (name, p), g in zip(actor.items(), actor_grads, strict=True):
@@ -193,7 +193,7 @@ def test_schedules_and_exploration():
     agent_begin(agent, torch.tensor([True, True, False]), torch.tensor([1, 10, 20]))
     torch.testing.assert_close(agent.critic_lr, torch.tensor([0.1 - 0.09 / 20, 0.1 - 0.09 / 2, 0.0], dtype=F64))
     torch.testing.assert_close(agent.actor_lr, torch.tensor([0.01 - 0.009 / 20, 0.01 - 0.009 / 2, 0.0], dtype=F64))
-    torch.testing.assert_close(agent.noise_std, torch.tensor([0.08, 0.008, 0.08], dtype=F64))
+    torch.testing.assert_close(agent.noise_std, torch.tensor([SIGMA, SIGMA / 10, SIGMA], dtype=F64))
     steps = torch.tensor([0, 7, 7])
     explored = agent.act(agent.state(), observation(S, 3), steps)  # K = 0: the action is the noise
     torch.testing.assert_close(explored, agent.noise_std * rng.normal(rng.learner_keys(4, 3), rng.EXPLORATION, steps))

@@ -25,6 +25,7 @@ from fuzzytorch.games import (
 )
 
 TABLE_II_STARTS = paper.EVALUATION_STARTS[1]
+TABLE_II = list(paper.CAPTURE_TIMES[1]["classical"].values())  # the classical pursuer's capture times (s)
 TABLE_IV_STARTS = paper.EVALUATION_STARTS[2]
 
 
@@ -36,7 +37,7 @@ def classical_times(game: PursuitEvasion, starts, **kwargs):
 def test_table_ii_classical_row_is_reproduced_exactly(dtype):
     """Case 1, classical pursuer (17)-(18) against the evader running along the LOS: Table II's first row."""
     game = PursuitEvasion(case=1)
-    assert classical_times(game, TABLE_II_STARTS, dtype=dtype) == [9.6, 10.4, 4.5, 8.5]
+    assert classical_times(game, TABLE_II_STARTS, dtype=dtype) == TABLE_II
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
@@ -55,7 +56,7 @@ def test_table_iv_printed_model_gives_our_measured_times(dtype):
 def test_case_3_is_case_1s_game():
     game = PursuitEvasion(case=3)
     assert not game.slow_when_turning
-    assert classical_times(game, TABLE_II_STARTS) == [9.6, 10.4, 4.5, 8.5]
+    assert classical_times(game, TABLE_II_STARTS) == TABLE_II
 
 
 @pytest.mark.parametrize("case", [1, 2])
@@ -90,7 +91,7 @@ def test_learner_dimension_plays_every_start_for_every_learner():
     _, evader = classical_policies(game)
     times = capture_times(game, learned_pursuer, evader, TABLE_II_STARTS, learners=3)
     assert len(times) == 3 and all(len(row) == 4 for row in times)
-    assert times[0] == [9.6, 10.4, 4.5, 8.5]  # gain 1 before clipping is the classical pursuer
+    assert times[0] == TABLE_II  # gain 1 before clipping is the classical pursuer
     assert times[1] != times[0]
     for k in range(3):
         single = capture_times(game, lambda obs, k=k: gains[k] * obs[..., 0], evader, TABLE_II_STARTS)
@@ -414,5 +415,5 @@ def test_swept_capture_leaves_every_classical_capture_time_unchanged(case):
     sampled = classical_times(PursuitEvasion(case=case), starts)
     swept = classical_times(PursuitEvasion(case=case, capture="swept"), starts)
     assert swept == sampled
-    assert swept[:4] == ([9.6, 10.4, 4.5, 8.5] if case == 1 else [8.8, 7.3, 5.6, 6.2])
+    assert swept[:4] == (TABLE_II if case == 1 else [8.8, 7.3, 5.6, 6.2])
     assert None not in swept

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from fuzzytorch import paper
 from fuzzytorch.nn import TSK, GaussianMF, GridRuleBase
 from fuzzytorch.nn import functional as F
 
@@ -285,18 +286,18 @@ def test_rule_table_is_a_buffer_that_follows_the_module():
 
 
 def test_decision_table_in_the_papers_layout():
-    table_i = [[-0.5452, -0.2595, -0.0693], [-0.2459, 0.0600, 0.2299], [0.0235, 0.3019, 0.5594]]
+    table_i = paper.DECISION_TABLES[1, "pursuer"][1]
+    cells = [[f"{v:.4f}" for v in row] for row in table_i]  # the paper prints four decimals
     tsk = TSK(2, 1, 3, consequents=torch.tensor(table_i).view(9, 1), input_names=["delta_p", "delta_p_dot"],
               output_names=["u_p"])
     table = tsk.decision_table()
     lines = str(table).splitlines()
     assert lines[0].split() == ["delta_p", "\\", "delta_p_dot", "N", "Z", "P"]
-    assert lines[1].split() == ["N", "-0.5452", "-0.2595", "-0.0693"]
-    assert lines[2].split() == ["Z", "-0.2459", "0.0600", "0.2299"]
-    assert lines[3].split() == ["P", "0.0235", "0.3019", "0.5594"]
-    assert table.rules()[1] == "IF delta_p is N AND delta_p_dot is Z THEN u_p = -0.2595"
-    assert "| N | -0.5452 | -0.2595 | -0.0693 |" in table.to_markdown()
-    assert table.values[2, 1].item() == pytest.approx(0.3019)
+    assert [line.split() for line in lines[1:4]] == [[name, *row] for name, row in zip("NZP", cells, strict=True)]
+    assert cells[0][1] == "-0.2595" and cells[1][1] == "0.0600"  # signs and trailing zeros as the paper prints them
+    assert table.rules()[1] == f"IF delta_p is N AND delta_p_dot is Z THEN u_p = {cells[0][1]}"
+    assert f"| N | {' | '.join(cells[0])} |" in table.to_markdown()
+    assert table.values[2, 1].item() == pytest.approx(table_i[2][1])
     assert GaussianMF(1, 5).n_mfs == 5
     assert TSK(1, 1, 5).decision_table().mf_labels[0] == ["NB", "NS", "Z", "PS", "PB"]
 

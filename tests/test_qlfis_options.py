@@ -10,13 +10,13 @@ import pytest
 import torch
 from conftest import agent_begin, agent_learn, compose
 
-from fuzzytorch import rng
+from fuzzytorch import paper, rng
 from fuzzytorch.agents import QLFISAgent, QLFISConfig, Transition
 from fuzzytorch.agents.qlfis import mirror_symmetric
 from fuzzytorch.training import Trainer, run, to_config
 
 F64 = torch.float64
-TABLE_II = {(-6.0, 7.0): 9.6, (-7.0, -7.0): 10.4, (2.0, 4.0): 4.5, (3.0, -8.0): 8.5}
+TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
 
 
 def agent_with_a_critic(**options) -> QLFISAgent:
@@ -45,7 +45,7 @@ def hand_actor_step(agent: QLFISAgent, t: Transition, signal: str, explored: tor
     u = agent.u(state, t.obs)
     firing = agent.actor.firing_strengths(t.obs[..., :2])  # w̄, (L, 9)
     q = agent.q(state, t.obs, t.applied)
-    target = t.reward + 0.95 * agent.q(state, t.next_obs, agent.u(state, t.next_obs))
+    target = t.reward + paper.QLFIS["gamma"] * agent.q(state, t.next_obs, agent.u(state, t.next_obs))
     greedy = agent.q(state, t.obs, u.clamp(-0.5, 0.5))
     error = {"td_error": target - q, "advantage": q - greedy, "reward": t.reward,
              "value_td_error": target - greedy}[signal]

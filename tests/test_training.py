@@ -70,7 +70,7 @@ def test_classical_reproduces_table_ii_through_results_json(tmp_path):
 def test_eval_positions_override(tmp_path):
     results = run(compose(["method=classical", "eval.positions=[[-6,7],[2,4]]"]), tmp_path)
     assert [r["evader_start"] for r in results["evaluation"]] == [[-6.0, 7.0], [2.0, 4.0]]
-    assert [r["capture_time_s"] for r in results["evaluation"]] == [[9.6], [4.5]]
+    assert [r["capture_time_s"] for r in results["evaluation"]] == [[TABLE_II[-6.0, 7.0]], [TABLE_II[2.0, 4.0]]]
 
 
 def test_same_command_twice_gives_identical_results(tmp_path, small_overrides):
