@@ -14,6 +14,7 @@ from test_engine import CAPTURE_RADIUS, MAX_STEPS, START_EXTENT, TICKS, assert_s
 from fuzzytorch import paper, rng
 from fuzzytorch.agents import FACLAgent, FACLConfig, RGFACLAgent, RGFACLConfig
 from fuzzytorch.agents.base import Transition
+from fuzzytorch.nn import TSK
 from fuzzytorch.training import Trainer, run, to_config
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
 
@@ -199,6 +200,22 @@ def test_schedules_and_exploration():
     torch.testing.assert_close(explored, agent.noise_std * rng.normal(rng.learner_keys(4, 3), rng.EXPLORATION, steps))
     assert [p.shape for p in agent.critic.parameters()] == [(3, 9, 1), (3, 2, 3), (3, 2, 3)]
     torch.testing.assert_close(agent.critic.antecedent.centers, agent.actor.antecedent.centers, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("cls", [FACLAgent, RGFACLAgent])
+def test_a_tick_takes_the_layers_check_free_path(cls, monkeypatch):
+    """act, greedy and learn never enter TSK.forward, whose input check is a host sync: the layer's entry point for
+    users, not for a tick that the engine runs every step."""
+    agent = hand_agent(cls, FACLConfig() if cls is FACLAgent else RGFACLConfig())
+    x = observation(S, 2)
+    checked = agent.actor(x[..., :2]).squeeze(-1), agent.critic(x[..., :2]).squeeze(-1)  # TSK.forward
+    monkeypatch.setattr(TSK, "forward", lambda *args, **kwargs: pytest.fail("a tick called TSK.forward"))
+    state = agent.state()
+    torch.testing.assert_close(agent.greedy(state, x), checked[0], rtol=0, atol=0)
+    torch.testing.assert_close(agent.value(state, x), checked[1], rtol=0, atol=0)
+    noise = agent.act(state, x, torch.tensor([0, 1])) - checked[0]
+    torch.testing.assert_close(noise, agent.noise_std * rng.normal(agent.keys, agent.stream, torch.tensor([0, 1]), F64))
+    assert torch.isfinite(agent_learn(agent, hand_transition())).all()
 
 
 # ---------------------------------------------------------------------------------------------- the engine
