@@ -187,7 +187,8 @@ def test_parallel_env_plays_the_two_classical_players():
         assert rewards["pursuer_0"] == -rewards["evader_0"]
         if terminations["pursuer_0"]:
             break
-    assert infos["evader_0"]["capture_time"] == infos["pursuer_0"]["capture_time"] == 9.6
+    table_ii = paper.CAPTURE_TIMES[1]["classical"][-6.0, 7.0]  # case 3's game is case 1's
+    assert infos["evader_0"]["capture_time"] == infos["pursuer_0"]["capture_time"] == table_ii
     assert terminations == {"pursuer_0": True, "evader_0": True}
     assert truncations == {"pursuer_0": False, "evader_0": False}
     assert env.agents == []
