@@ -92,10 +92,16 @@ def test_the_run_directory_says_what_ran_and_a_refused_run_leaves_it_alone(tmp_p
     (["--info"], "print", []),
     (["--help", "+foo=1"], "print", ["+foo=1"]),
     (["-m", "seed=0,1"], "run", ["-m", "seed=0,1"]),
+    (["-m", "--help", "seed=0,1"], "print", ["-m", "seed=0,1"]),
     (["--config-name", "other"], "hydra", []),
 ])
 def test_hydra_flags_are_told_apart_from_overrides(argv, kind, overrides):
     assert hydra_flags(argv) == (kind, overrides)
+
+
+def test_two_of_hydras_modes_at_once_are_one_line():
+    with pytest.raises(ValueError, match=r"only one of .* got --multirun and --cfg"):
+        hydra_flags(["-m", "--cfg", "job", "seed=0,1"])
 
 
 def test_cfg_job_prints_the_configuration_that_would_run(monkeypatch, capsys, tmp_path):

@@ -205,15 +205,22 @@ def hydra_flags(argv: list[str]) -> tuple[str, list[str]]:
     ``--info``), ``("hydra", [])`` for one whose configuration or meaning only Hydra knows
     (``--config-name``, ``--config-path``, ``--config-dir``, ``--shell-completion``, ``--experimental-rerun``).
     Parsed by Hydra's own argument parser (a bad flag: its usage message and exit code 2; ``--version`` prints
-    Hydra's version and exits there)."""
+    Hydra's version and exits there).
+
+    Raises:
+        ValueError: two of Hydra's modes at once (``-m --cfg job``)."""
     from hydra._internal.utils import get_args_parser
 
     args = get_args_parser().parse_args(argv)
+    modes = [flag for flag, on in (("--run", args.run), ("--multirun", args.multirun), ("--cfg", args.cfg),
+                                   ("--info", args.info), ("--shell-completion", args.shell_completion)) if on]
+    if len(modes) > 1:  # Hydra's answer is a traceback
+        raise ValueError(f"only one of --run, --multirun (-m), --cfg, --info and --shell-completion at a time, got "
+                         f"{' and '.join(modes)}")
     if args.config_path or args.config_name or args.config_dir or args.shell_completion or args.experimental_rerun:
         return "hydra", []
-    if args.help or args.hydra_help or args.cfg or args.info:
-        return "print", list(args.overrides)
-    return "run", [*(["-m"] if args.multirun else []), *args.overrides]
+    overrides = [*(["-m"] if args.multirun else []), *args.overrides]
+    return ("print" if args.help or args.hydra_help or args.cfg or args.info else "run"), overrides
 
 
 def main(config_dir: str | Path) -> None:
@@ -224,7 +231,11 @@ def main(config_dir: str | Path) -> None:
 
     config_dir = Path(config_dir).resolve()
     argv = sys.argv[1:]
-    kind, overrides = hydra_flags(argv)
+    try:
+        kind, overrides = hydra_flags(argv)
+    except ValueError as error:
+        print(f"train.py: {error}", file=sys.stderr)
+        sys.exit(2)
     if kind != "hydra":
         error, run_dir = check_command_line(overrides, config_dir, run_directory=kind == "run")
         if error is not None:
