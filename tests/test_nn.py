@@ -317,17 +317,17 @@ def test_cuda_matches_cpu():
 
 
 def test_the_plotted_memberships_and_normalised_firing_are_the_layers():
-    """plot_memberships draws eq. (10) as the layer computes it; GridRuleBase.normalized is eq. (12) of functional."""
-    from fuzzytorch.plotting import plot_memberships
+    """The membership figure draws eq. (10) as the layer computes it; GridRuleBase.normalized is eq. (12) of
+    functional."""
+    from fuzzytorch.plotting import membership_curves
 
     tsk = TSK(2, 1, 3, learners=2, ranges=[(-1.0, 1.0), (-2.0, 2.0)], center_jitter=0.3,
               generator=torch.Generator().manual_seed(0)).double()
-    fig = plot_memberships(tsk, learner=1)
-    for i, ax in enumerate(fig.axes):
-        for j, line in enumerate(ax.get_lines()):
-            x, y = (torch.as_tensor(v, dtype=torch.float64) for v in line.get_data())
-            inputs = torch.zeros(2, len(x), 2, dtype=torch.float64)
-            inputs[..., i] = x
-            torch.testing.assert_close(y, tsk.antecedent.memberships(inputs)[1, :, i, j], rtol=1e-12, atol=1e-15)
+    curves = membership_curves(tsk, learner=1, points=50)
+    assert len(curves) == 2
+    for i, (x, mu) in enumerate(curves):
+        inputs = torch.zeros(2, len(x), 2, dtype=torch.float64)
+        inputs[..., i] = x
+        torch.testing.assert_close(mu, tsk.antecedent.memberships(inputs)[1, :, i], rtol=1e-12, atol=1e-15)
     log_mu = tsk.antecedent(torch.randn(2, 5, 2, dtype=torch.float64))
     torch.testing.assert_close(tsk.rules.normalized(log_mu), F.normalized_firing(tsk.rules(log_mu)), rtol=0, atol=0)
