@@ -101,7 +101,6 @@ def train(overrides: list[str]) -> dict[str, np.ndarray]:
            "critic_min_sigma": np.full((L, E), np.nan)}
     while bool(trainer.running.any()):  # Trainer.train's loop, reading every learner at its episode end
         result = trainer.engine.run(trainer.tick_state(), trainer.running)
-        trainer._apply(result)
         if bool(result.bad.any()):
             trainer._freeze(result.bad)
         ended = result.ended & ~result.bad
