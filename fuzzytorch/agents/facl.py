@@ -29,7 +29,7 @@ import torch
 from torch import Tensor
 
 from fuzzytorch import rng
-from fuzzytorch._checks import check_choice
+from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents.base import Agent, State, Transition, prefixed, sub
 from fuzzytorch.agents.inputs import FuzzyInputs
 from fuzzytorch.agents.qlfis import QLFISConfig, agent_inputs, build_fuzzy_actor, episode_schedules
@@ -64,6 +64,10 @@ class FACLConfig:
         actor_update: "sign" or "linear".
         bootstrap_on_truncation: at the time limit, bootstrap from V(s'); False treats it as terminal (V(s') = 0).
         tune_inputs: also tune both systems' centres and widths.
+        lr_decay: null (the linear schedules above), or a factor: α and β are ``*_lr_start × lr_decay^(i−1)`` in
+            episode ``i`` (the ``_end`` values unused; Awheda & Schwartz's code: 0.999 a game).
+        exploration_std_decay: null (``exploration_decay`` decides), or a factor: σ is ``exploration_std ×
+            exploration_std_decay^(i−1)`` in episode ``i`` (their code: 0.99 a game).
         n_mfs, delta_range, delta_dot_range, mf_overlap, initial_consequents, inputs, ranges: the actor's inputs,
             initial sets and consequents, as in :class:`~fuzzytorch.agents.qlfis.QLFISConfig` (the critic's inputs
             and sets are the same).
@@ -80,6 +84,8 @@ class FACLConfig:
     actor_update: str = "sign"
     bootstrap_on_truncation: bool = True
     tune_inputs: bool = False
+    lr_decay: float | None = None
+    exploration_std_decay: float | None = None
     n_mfs: int = 3
     delta_range: float = 1.0
     delta_dot_range: float = 2.0
@@ -92,6 +98,22 @@ class FACLConfig:
         shared = {f.name for f in fields(QLFISConfig)} - {"name"}
         QLFISConfig(**{k: v for k, v in vars(self).items() if k in shared})  # the shared checks, same messages
         check_choice("method", "actor_update", self.actor_update, ACTOR_UPDATES)
+        for name in ("lr_decay", "exploration_std_decay"):
+            if getattr(self, name) is not None:
+                check_range("method", name, getattr(self, name), 0.0, 1.0, low_open=True)
+
+
+def geometric_schedules(cfg: FACLConfig, state: State, mask: Tensor, episode: Tensor) -> State:
+    """``state`` with α, β (``cfg.lr_decay``) and σ (``cfg.exploration_std_decay``) of the learners in ``mask`` set
+    to their starts × the factor ``^(episode − 1)``, for the factors that are given (the others as they are)."""
+    new = dict(state)
+    steps = (episode - 1).to(state["critic_lr"].dtype)
+    decays = {"critic_lr": (cfg.critic_lr_start, cfg.lr_decay), "actor_lr": (cfg.actor_lr_start, cfg.lr_decay),
+              "noise_std": (cfg.exploration_std, cfg.exploration_std_decay)}
+    for name, (start, factor) in decays.items():
+        if factor is not None:
+            new[name] = torch.where(mask, start * factor ** steps, state[name])
+    return new
 
 
 def one_step_td_error(reward: Tensor, gamma: float, final: Tensor, next_value: Tensor, value: Tensor) -> Tensor:
@@ -174,7 +196,8 @@ class FACLAgent(Agent):
 
     # ------------------------------------------------------------------ the protocol
     def begin_episode(self, state: State, mask: Tensor, episode: Tensor) -> State:
-        return episode_schedules(self.cfg, state, mask, episode, self.episodes)  # α, β: eqs. (38), (39)
+        state = episode_schedules(self.cfg, state, mask, episode, self.episodes)  # α, β: eqs. (38), (39)
+        return geometric_schedules(self.cfg, state, mask, episode)
 
     def act(self, state: State, obs: Tensor, steps: Tensor) -> Tensor:
         u = self.u(state, obs)
