@@ -16,6 +16,7 @@ from typing import Any
 from fuzzytorch._checks import check_range
 from fuzzytorch.games import classical_policies
 from fuzzytorch.games.two_cars import TwoCarGame
+from fuzzytorch.training.multi_pursuer import MultiPursuerGameConfig
 
 
 class TwoCarHooks:
@@ -152,3 +153,4 @@ class GymnasiumGameConfig(_ReturnGame):
 
 GAMES: dict[str, type] = {name: ClassicGameConfig for name in ("pendulum", "mountain_car_continuous", "cartpole")}
 GAMES["gymnasium"] = GymnasiumGameConfig
+GAMES["multi_pursuer"] = MultiPursuerGameConfig  # several pursuers, a faster evader (training/multi_pursuer.py)

@@ -48,6 +48,8 @@ def build_results(trainer: Trainer, status: str = "finished") -> dict:
         rows.append({"evader_start": start, "pursuer": "classical", "evader": "classical", "controller": "final",
                      "capture_time_s": [classical[0][s]]})
     returns = gymnasium_scores(trainer, controllers) if status != "interrupted" else {}
+    if hasattr(cfg.game, "results") and status != "interrupted":  # a game's own scores (game=multi_pursuer)
+        returns.update(cfg.game.results(trainer, controllers))
     return {
         **returns,
         "game": cfg.game.name,
@@ -94,7 +96,9 @@ def _spread(values: list) -> str:
 def summary_table(results: dict, cfg: Config) -> str:
     """One row per evaluation start: classical, this run (median [min–max] over learners), the paper's value for
     this method where the paper has one; the title says how the run ended when it did not finish.  On another game:
-    Gymnasium's returns of the final and best controllers."""
+    Gymnasium's returns of the final and best controllers (or the game's own summary)."""
+    if hasattr(cfg.game, "summary") and "capture_rate" in results:
+        return cfg.game.summary(results)
     if not hasattr(cfg.game, "case"):  # not the two-car game: Gymnasium's returns, not capture times
         lines = [f"{c} controllers: mean return over {results['return_episodes']} Gymnasium episodes, median "
                  f"{_spread(results[f'{c}_returns'])} over learners"

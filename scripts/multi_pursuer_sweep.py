@@ -1,0 +1,143 @@
+"""The multi-pursuer report: capture rate and time against the number of pursuers, classical and learned, beside the
+encirclement condition n · asin(v_p/v_e) ≥ π; and the paths of a capture and of an escape.
+
+    python scripts/multi_pursuer_sweep.py OUT_DIR [--pursuers 2 3 4 5 6] [--learners 16] [--episodes 500]
+
+Trains ``--learners`` learners (seeds 0, 1, …) of ``game=multi_pursuer game.pursuers=n`` (its default FACL) for each
+``n`` into ``OUT_DIR/n<n>/`` (a run whose ``results.json`` is there already is read, not trained again), then writes
+``OUT_DIR/multi_pursuer.md`` (the table), ``docs/multi_pursuer_sweep.png`` and ``docs/multi_pursuer_paths.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def train(n: int, learners: int, episodes: int, out: Path) -> dict:
+    """The results of ``n`` pursuers' run (trained now unless ``out/results.json`` exists)."""
+    if (out / "results.json").exists():
+        return json.loads((out / "results.json").read_text())
+    from hydra import compose, initialize_config_dir
+
+    from fuzzytorch.training import register_configs, run, to_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["game=multi_pursuer", f"game.pursuers={n}", f"learners={learners}",
+                                           f"train.episodes={episodes}", "train.compile=true", "train.progress=false"])
+    return run(to_config(cfg), out)
+
+
+def table(rows: list[dict]) -> str:
+    """The report's table: one row per ``n``."""
+    lines = ["| n | n·asin(v_p/v_e) (≥ π = 3.14?) | classical: capture rate, median time (s) | learned (final): "
+             "capture rate median [min–max] over learners; median time | learners within 5 points of classical |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        learned = np.array([v for v in r["rate"]["learned"] if v is not None])
+        times = [t for t in r["time"]["learned"] if t is not None]
+        within = int((learned >= r["rate"]["classical"] - 0.05).sum())
+        lines.append(f"| {r['n']} | {r['cover']:.2f} ({'yes' if r['cover'] >= math.pi else 'no'}) | "
+                     f"{r['rate']['classical']:.3f}, {r['time']['classical']} | {np.median(learned):.3f} "
+                     f"[{learned.min():.3f}–{learned.max():.3f}]; {np.median(times) if times else '—'} | "
+                     f"{within} of {len(learned)} |")
+    return "\n".join(lines)
+
+
+def sweep_figure(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = [r["n"] for r in rows]
+    learned = [np.array([v for v in r["rate"]["learned"] if v is not None]) for r in rows]
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    ax.plot(ns, [r["rate"]["classical"] for r in rows], "o-", label="classical pursuers")
+    med = [np.median(v) for v in learned]
+    ax.errorbar(ns, med, yerr=[np.subtract(med, [v.min() for v in learned]), np.subtract([v.max() for v in learned],
+                                                                                         med)],
+                fmt="s--", capsize=3, label="learned (FACL), median [min–max]")
+    ax.axvline(math.pi / math.asin(1 / 1.4), color="grey", ls=":", label="n·asin(v_p/v_e) = π")
+    ax.set_xlabel("pursuers n")
+    ax.set_ylabel("capture rate")
+    ax.set_ylim(0, 1.02)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def paths_figure(path: Path, n: int = 3, starts: int = 200) -> tuple[float | None, bool]:
+    """The classical pursuers' game from the first evaluation start that ends in a capture and the first that ends
+    in an escape, ``n`` pursuers; returns the capture's time and whether an escape was found."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fuzzytorch import rng
+    from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play
+    from fuzzytorch.training.scoring import EVALUATION_SEED
+
+    game = MultiPursuerGame(n)
+    plays = play(game, game.strategies(), rng.learner_keys(EVALUATION_SEED, starts), 1, paths=True)
+    captured, escaped = plays.capture_time[0].isfinite(), plays.escaped[0]
+    picks = [("capture", int(captured.nonzero()[0])) if captured.any() else None,
+             ("escape", int(escaped.nonzero()[0])) if escaped.any() else None]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.4))
+    for ax, pick in zip(axes, picks, strict=True):
+        if pick is None:
+            ax.set_axis_off()
+            continue
+        kind, s = pick
+        trail = plays.paths[0, s]
+        for i in range(n):
+            ax.plot(trail[:, i, 0], trail[:, i, 1], "-", lw=1.2, label=f"pursuer {i}")
+            ax.plot(trail[0, i, 0], trail[0, i, 1], "o", color=ax.lines[-1].get_color())
+        ax.plot(trail[:, n, 0], trail[:, n, 1], "k-", lw=2, label="evader")
+        ax.plot(trail[0, n, 0], trail[0, n, 1], "ko")
+        t = plays.capture_time[0, s].item()
+        ax.set_title(f"{kind}: start {s}, " + (f"captured at {t:.1f} s" if kind == "capture" else "no pursuer can "
+                                                                                                  "capture"))
+        ax.set_aspect("equal")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    first = picks[0]
+    return (plays.capture_time[0, first[1]].item() if first else None), picks[1] is not None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--pursuers", type=int, nargs="+", default=[2, 3, 4, 5, 6])
+    parser.add_argument("--learners", type=int, default=16)
+    parser.add_argument("--episodes", type=int, default=500)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    rows = []
+    for n in args.pursuers:
+        results = train(n, args.learners, args.episodes, args.out / f"n{n}")
+        rows.append({"n": n, "cover": n * math.asin(1 / 1.4), "rate": results["capture_rate"],
+                     "time": results["median_capture_time_s"], "starts": results["evaluation_starts"]})
+    text = table(rows)
+    (args.out / "multi_pursuer.md").write_text(text + "\n")
+    print(text)
+    docs = ROOT / "docs"
+    sweep_figure(rows, docs / "multi_pursuer_sweep.png")
+    paths_figure(docs / "multi_pursuer_paths.png")
+    print(f"figures in {docs / 'multi_pursuer_sweep.png'} and {docs / 'multi_pursuer_paths.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,179 @@
+"""The multi-pursuer game (several pursuers, a faster evader): geometry, ends, determinism, the protocol, PettingZoo,
+the trainer's results, and a learning check."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from conftest import compose
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from fuzzytorch import rng
+from fuzzytorch.agents.dai import DaiConfig
+from fuzzytorch.agents.facl import FACLAgent, FACLConfig
+from fuzzytorch.games.checks import check_game
+from fuzzytorch.games.multi_parallel import MultiPursuerParallelEnv
+from fuzzytorch.games.multi_pursuer import MultiPursuerGame, MultiPursuerState, intercept, play
+from fuzzytorch.training import Trainer, run, to_config
+from fuzzytorch.training.results import build_results
+
+RATIO = 1.4
+
+
+def test_intercept_heading_meets_the_evader_on_its_path():
+    # The evader at the origin heading along +x at 1.4 m/s; the pursuer at (10, 5), 1 m/s.  By hand:
+    # β = atan2(5, 10) = 0.4636, s = 1.4 sin β = 0.6261, heading = atan2(-5, -10) + asin(s) = -2.6779 + 0.6764.
+    feasible, heading = intercept(torch.tensor([[10.0, 5.0]], dtype=torch.float64), torch.zeros(2, dtype=torch.float64),
+                                  torch.tensor(0.0, dtype=torch.float64), RATIO)
+    beta = math.atan2(5, 10)
+    want = math.atan2(-5, -10) + math.asin(RATIO * math.sin(beta))
+    assert bool(feasible[0]) and float(heading[0]) == pytest.approx(want, abs=1e-12)
+    assert want == pytest.approx(-2.0015, abs=1e-4)
+    t = 5.0 / -math.sin(want)  # the pursuer reaches the evader's path (y = 0) at t = 5.50 s ...
+    assert 10.0 + t * math.cos(want) == pytest.approx(RATIO * t, abs=1e-9)  # ... where the evader is then
+
+
+@pytest.mark.parametrize(("pursuer", "feasible"), [
+    ((10.0, 5.0), True),   # ahead, in the evader's Apollonius cone
+    ((-10.0, 5.0), False),  # behind: |β| = 2.68 > π/2
+    ((1.0, 10.0), False),  # beside: |1.4 sin β| = 1.39 > 1
+    ((10.0 * math.cos(0.795), 10.0 * math.sin(0.795)), True),  # just inside the cone's edge asin(1/1.4) = 0.7956
+    ((10.0 * math.cos(0.797), 10.0 * math.sin(0.797)), False),  # just outside it
+])
+def test_feasibility_is_the_apollonius_cone_ahead_of_the_evader(pursuer, feasible):
+    got, _ = intercept(torch.tensor([pursuer], dtype=torch.float64), torch.zeros(2, dtype=torch.float64),
+                       torch.tensor(0.0, dtype=torch.float64), RATIO)
+    assert bool(got[0]) is feasible
+
+
+def test_the_matlab_start_and_the_encirclement_condition():
+    game = MultiPursuerGame(pursuers=3, start="matlab")
+    state = game.reset(rng.learner_keys(0, 2), torch.zeros(2, dtype=torch.int64))
+    assert state.pursuers[0, :, :2].tolist() == [[-5.0, 5.0], [10.0, 10.0], [0.0, -5.0]]
+    assert state.evader[1].tolist() == [0.0, 0.0, 0.4] and state.pursuers[..., 2].abs().sum() == 0
+    assert [MultiPursuerGame(n).encircles() for n in (2, 3, 4, 5)] == [False, False, True, True]  # π/asin(1/1.4)=3.95
+    with pytest.raises(ValueError, match=r"game.start=matlab is the start of 3 pursuers"):
+        MultiPursuerGame(pursuers=4, start="matlab")
+    with pytest.raises(ValueError, match=r"game.pursuers must be in"):
+        MultiPursuerGame(pursuers=0)
+
+
+def test_ring_starts_put_each_pursuer_in_its_own_sector():
+    game = MultiPursuerGame(pursuers=4, ring=(5.0, 10.0))
+    state = game.reset(rng.learner_keys(3, 64), torch.arange(64))
+    p = state.pursuers[..., :2]
+    radius, angle = p.norm(dim=-1), torch.atan2(p[..., 1], p[..., 0])
+    assert bool(((radius >= 5.0) & (radius <= 10.0)).all())
+    want = torch.tensor([0.25, 0.75, -0.75, -0.25], dtype=torch.float64) * math.pi
+    assert torch.allclose(angle, want.expand_as(angle), atol=1e-12)
+    assert state.evader[..., 2].std() > 1.0  # uniform headings in [-π, π): std π/√3 = 1.81
+
+
+def test_a_start_inside_the_capture_radius_ends_at_once():
+    game = MultiPursuerGame(pursuers=3)
+    state = game.reset(rng.learner_keys(0, 5), torch.zeros(5, dtype=torch.int64))
+    pursuers = state.pursuers.clone()
+    pursuers[:, 1, :2] = torch.tensor([0.45, 0.0], dtype=torch.float64)  # within 0.5 m of the evader at (0, 0)
+    state = MultiPursuerState(pursuers, state.evader, state.steps)
+    away = {role: torch.zeros(5, dtype=torch.float64) for role in game.roles}  # everybody heads along +x
+    result = game.step(state, away)
+    assert result.terminated.tolist() == [True] * 5 and not bool(result.truncated.any())
+    assert result.state.steps.tolist() == [1] * 5
+
+
+def test_the_classical_game_is_deterministic_and_batched():
+    game = MultiPursuerGame(pursuers=4)
+    keys = rng.learner_keys(1 << 30, 12)
+    first, again = play(game, game.strategies(), keys, 2, paths=True), play(game, game.strategies(), keys, 2)
+    same = dict(rtol=0.0, atol=0.0, equal_nan=True)  # the same kernels: exactly equal
+    torch.testing.assert_close(first.capture_time, again.capture_time, **same)
+    torch.testing.assert_close(first.capture_time[0], first.capture_time[1], **same)  # learner 1 plays as learner 0
+    assert torch.equal(first.escaped, again.escaped)
+    captured = first.capture_time.isfinite()
+    assert not bool((captured & first.escaped).any())  # an end is a capture or an escape or the time limit
+    assert int(captured[0].sum()) == 9  # 9 of the 12 starts (classical pursuers, this seed)
+    alone = play(game, game.strategies(), keys[5:6], 1).capture_time
+    torch.testing.assert_close(alone[0, 0], first.capture_time[0, 5], **same)
+    assert first.paths.shape[-2:] == (5, 2)
+    matlab = MultiPursuerGame(pursuers=3, start="matlab")
+    assert play(matlab, matlab.strategies(), rng.learner_keys(0, 1), 1).capture_time.item() == pytest.approx(9.1)
+
+
+def test_check_game_passes():
+    check_game(MultiPursuerGame(pursuers=3), learners=3, steps=8, compile=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start", ["ring", "matlab"])
+def test_check_game_passes_compiled(start):
+    check_game(MultiPursuerGame(pursuers=3, start=start))
+
+
+def test_pettingzoo_api_and_seed_tests_pass():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(MultiPursuerParallelEnv(pursuers=4), num_cycles=60)
+        parallel_seed_test(lambda: MultiPursuerParallelEnv(pursuers=3, start="matlab"), num_cycles=30)
+
+
+def test_the_parallel_env_plays_the_torch_games_numbers():
+    env = MultiPursuerParallelEnv(pursuers=3, start="matlab")
+    obs, _ = env.reset(seed=0)
+    strategies = env.game.strategies()
+    for _ in range(200):
+        actions = {a: strategies[a](torch.as_tensor(obs[a], dtype=torch.float64)).numpy().reshape(1) for a in obs}
+        obs, rewards, terminations, truncations, infos = env.step(actions)
+        if not env.agents:
+            break
+    assert all(terminations.values()) and not any(truncations.values()) and infos["evader"]["captured"]
+    assert set(rewards) == set(env.possible_agents)
+    assert infos["evader"]["steps"] * 0.1 == pytest.approx(9.1, abs=0.15)  # float32 observations: within a step
+
+
+def test_facl_geometric_schedules():
+    cfg = FACLConfig(critic_lr_start=0.1, actor_lr_start=0.05, exploration_std=1.0, lr_decay=0.999,
+                     exploration_std_decay=0.99)
+    agent = FACLAgent(cfg, learners=2, keys=rng.learner_keys(0, 2), max_steer=math.pi, episodes=500)
+    state = agent.begin_episode(agent.state(), torch.tensor([True, False]), torch.tensor([11, 11]))
+    assert state["critic_lr"][0].item() == pytest.approx(0.1 * 0.999 ** 10, rel=1e-12)
+    assert state["actor_lr"][0].item() == pytest.approx(0.05 * 0.999 ** 10, rel=1e-12)
+    assert state["noise_std"].tolist() == pytest.approx([0.99 ** 10, 1.0], rel=1e-12)
+    with pytest.raises(ValueError, match=r"method.lr_decay must be in"):
+        FACLConfig(lr_decay=1.5)
+
+
+def test_the_config_composes_and_refuses_bad_settings():
+    cfg = to_config(compose(["game=multi_pursuer", "game.pursuers=5"]))
+    assert cfg.method.name == "facl" and cfg.method.lr_decay == 0.999 and cfg.train.episodes == 500
+    assert cfg.game.learning_roles == tuple(f"pursuer_{i}" for i in range(5))
+    with pytest.raises(ValueError, match=r"game.start=matlab is the start of 3 pursuers"):
+        to_config(compose(["game=multi_pursuer", "game.pursuers=4", "game.start=matlab"]))
+    with pytest.raises(ValueError, match=r"game=multi_pursuer takes method=classical or one of"):
+        cfg.game.check_method(DaiConfig())
+
+
+def test_the_results_have_the_capture_rates():
+    short = ["learners=2", "train.episodes=1", "train.compile=false", "game.eval_starts=3", "eval.select_starts=2",
+             "game.pursuers=2", "game.ring=[0.8,0.9]"]  # games of a few steps
+    trainer = Trainer(to_config(compose(["game=multi_pursuer", *short])))
+    trainer.train()
+    results = build_results(trainer)
+    rate = results["capture_rate"]
+    assert set(rate) == {"classical", "learned", "learned_best"} and len(rate["learned"]) == 2
+    assert results["evaluation_starts"] == 3 and results["encircles"] is False
+    assert all(0.0 <= r <= 1.0 for r in [rate["classical"], *rate["learned"]])
+    assert set(results["median_capture_time_s"]) == set(rate)
+
+
+@pytest.mark.slow
+def test_four_learned_pursuers_learn_to_capture(tmp_path):
+    """FACL pursuers trained on the ring starts capture far more often than untrained ones (which never do)."""
+    results = run(compose(["game=multi_pursuer", "game.pursuers=4", "learners=4", "train.episodes=150",
+                           "train.compile=true", "train.progress=false", "game.eval_starts=100"]), tmp_path)
+    learned = np.array(results["capture_rate"]["learned"])
+    assert results["capture_rate"]["classical"] > 0.8
+    assert np.median(learned) > 0.5, learned
