@@ -2,10 +2,12 @@
 encirclement condition n · asin(v_p/v_e) ≥ π; and the paths of a capture and of an escape.
 
     python scripts/multi_pursuer_sweep.py OUT_DIR [--pursuers 2 3 4 5 6] [--learners 16] [--episodes 500]
+        [--no-train] [-- OVERRIDE ...]
 
-Trains ``--learners`` learners (seeds 0, 1, …) of ``game=multi_pursuer game.pursuers=n`` (its default FACL) for each
-``n`` into ``OUT_DIR/n<n>/`` (a run whose ``results.json`` is there already is read, not trained again), then writes
-``OUT_DIR/multi_pursuer.md`` (the table), ``docs/multi_pursuer_sweep.png`` and ``docs/multi_pursuer_paths.png``.
+Trains ``--learners`` learners (seeds 0, 1, …) of ``game=multi_pursuer game.pursuers=n`` (its default FACL, with the
+overrides after ``--``) for each ``n`` into ``OUT_DIR/n<n>/`` (a run whose ``results.json`` is there already is read,
+not trained again; with ``--no-train`` a missing one is left out), then writes ``OUT_DIR/multi_pursuer.md`` (the
+table), ``docs/multi_pursuer_sweep.png`` and ``docs/multi_pursuer_paths.png``.
 """
 
 from __future__ import annotations
@@ -18,13 +20,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fuzzytorch.training.multi_pursuer import capture_rate, median_time
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def train(n: int, learners: int, episodes: int, out: Path) -> dict:
-    """The results of ``n`` pursuers' run (trained now unless ``out/results.json`` exists)."""
+def train(n: int, learners: int, episodes: int, out: Path, overrides: list[str], allowed: bool) -> dict | None:
+    """The results of ``n`` pursuers' run (trained now unless ``out/results.json`` exists, or not ``allowed``)."""
     if (out / "results.json").exists():
         return json.loads((out / "results.json").read_text())
+    if not allowed:
+        return None
     from hydra import compose, initialize_config_dir
 
     from fuzzytorch.training import register_configs, run, to_config
@@ -32,21 +38,49 @@ def train(n: int, learners: int, episodes: int, out: Path) -> dict:
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("config", overrides=["game=multi_pursuer", f"game.pursuers={n}", f"learners={learners}",
-                                           f"train.episodes={episodes}", "train.compile=true", "train.progress=false"])
+                                           f"train.episodes={episodes}", "train.compile=true", "train.progress=false",
+                                           *overrides])
     return run(to_config(cfg), out)
+
+
+def classical(n: int, starts: int = 200) -> tuple[dict, dict]:
+    """The classical pursuers' capture rate and median capture time over the evaluation starts (as results.json)."""
+    from fuzzytorch.training.multi_pursuer import MultiPursuerGameConfig
+
+    cfg = MultiPursuerGameConfig(pursuers=n, eval_starts=starts)
+    times = cfg.classical_times()
+    return {"classical": capture_rate(times)}, {"classical": median_time(times)}
+
+
+def shadowing(n: int, starts: int = 200) -> tuple[float, float | None]:
+    """The capture rate and median time of pursuers that take the intercept heading where they can capture and the
+    evader's heading elsewhere (:class:`~fuzzytorch.games.multi_pursuer.ClassicalPursuer` with ``shadow``)."""
+    from fuzzytorch import rng
+    from fuzzytorch.games.multi_pursuer import ClassicalPursuer, MultiPursuerGame, play
+    from fuzzytorch.training.scoring import EVALUATION_SEED
+
+    game = MultiPursuerGame(n)
+    players = {**game.strategies(), **dict.fromkeys(game.pursuer_roles, ClassicalPursuer(game.speed_ratio, True))}
+    times = play(game, players, rng.learner_keys(EVALUATION_SEED, starts), 1).capture_time[0].numpy()
+    return capture_rate(times), median_time(times)
 
 
 def table(rows: list[dict]) -> str:
     """The report's table: one row per ``n``."""
-    lines = ["| n | n·asin(v_p/v_e) (≥ π = 3.14?) | classical: capture rate, median time (s) | learned (final): "
-             "capture rate median [min–max] over learners; median time | learners within 5 points of classical |",
-             "|---|---|---|---|---|"]
+    lines = ["| n | n·asin(v_p/v_e) (≥ π = 3.14?) | classical: capture rate, median time (s) | shadowing: capture "
+             "rate, median time (s) | learned (final): capture rate median [min–max] over learners; median time | "
+             "learners within 5 points of classical |",
+             "|---|---|---|---|---|---|"]
     for r in rows:
+        head = (f"| {r['n']} | {r['cover']:.2f} ({'yes' if r['cover'] >= math.pi else 'no'}) | "
+                f"{r['rate']['classical']:.3f}, {r['time']['classical']} | {r['shadow'][0]:.3f}, {r['shadow'][1]} | ")
+        if "learned" not in r["rate"]:
+            lines.append(head + "not trained | — |")
+            continue
         learned = np.array([v for v in r["rate"]["learned"] if v is not None])
         times = [t for t in r["time"]["learned"] if t is not None]
         within = int((learned >= r["rate"]["classical"] - 0.05).sum())
-        lines.append(f"| {r['n']} | {r['cover']:.2f} ({'yes' if r['cover'] >= math.pi else 'no'}) | "
-                     f"{r['rate']['classical']:.3f}, {r['time']['classical']} | {np.median(learned):.3f} "
+        lines.append(head + f"{np.median(learned):.3f} "
                      f"[{learned.min():.3f}–{learned.max():.3f}]; {np.median(times) if times else '—'} | "
                      f"{within} of {len(learned)} |")
     return "\n".join(lines)
@@ -58,10 +92,12 @@ def sweep_figure(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ns = [r["n"] for r in rows]
-    learned = [np.array([v for v in r["rate"]["learned"] if v is not None]) for r in rows]
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    ax.plot(ns, [r["rate"]["classical"] for r in rows], "o-", label="classical pursuers")
+    ax.plot([r["n"] for r in rows], [r["rate"]["classical"] for r in rows], "o-", label="classical pursuers")
+    ax.plot([r["n"] for r in rows], [r["shadow"][0] for r in rows], "^-.", label="shadowing pursuers")
+    trained = [r for r in rows if "learned" in r["rate"]]
+    ns = [r["n"] for r in trained]
+    learned = [np.array([v for v in r["rate"]["learned"] if v is not None]) for r in trained]
     med = [np.median(v) for v in learned]
     ax.errorbar(ns, med, yerr=[np.subtract(med, [v.min() for v in learned]), np.subtract([v.max() for v in learned],
                                                                                          med)],
@@ -123,13 +159,17 @@ def main() -> None:
     parser.add_argument("--pursuers", type=int, nargs="+", default=[2, 3, 4, 5, 6])
     parser.add_argument("--learners", type=int, default=16)
     parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--no-train", action="store_true")
+    parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = []
     for n in args.pursuers:
-        results = train(n, args.learners, args.episodes, args.out / f"n{n}")
-        rows.append({"n": n, "cover": n * math.asin(1 / 1.4), "rate": results["capture_rate"],
-                     "time": results["median_capture_time_s"], "starts": results["evaluation_starts"]})
+        results = train(n, args.learners, args.episodes, args.out / f"n{n}", args.overrides, not args.no_train)
+        rate, time = classical(n)
+        if results is not None:
+            rate, time = results["capture_rate"], results["median_capture_time_s"]
+        rows.append({"n": n, "cover": n * math.asin(1 / 1.4), "rate": rate, "time": time, "shadow": shadowing(n)})
     text = table(rows)
     (args.out / "multi_pursuer.md").write_text(text + "\n")
     print(text)

@@ -18,7 +18,7 @@ CONF = ROOT / "conf"
 
 @pytest.mark.parametrize(("argv", "message"), [
     (["game=case9"], "game=case9: no such game; did you mean game=case3? (one of case1, case2, case3, "
-                     "case3_distance, gymnasium, mountain_car_continuous, pendulum)"),
+                     "case3_distance, gymnasium, mountain_car_continuous, multi_pursuer, pendulum)"),
     (["method=qlfsi"], "method=qlfsi: no such method; did you mean method=qlfis?"),
     (["train.epsiodes=5"], "train.epsiodes is not a setting; did you mean train.episodes?"),
     (["+train.epsiodes=5"], "train.epsiodes is not a setting; did you mean train.episodes?"),

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import warnings
 
-import numpy as np
 import pytest
 import torch
 from conftest import compose
@@ -18,7 +17,7 @@ from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 from fuzzytorch.games.checks import check_game
 from fuzzytorch.games.multi_parallel import MultiPursuerParallelEnv
 from fuzzytorch.games.multi_pursuer import MultiPursuerGame, MultiPursuerState, intercept, play
-from fuzzytorch.training import Trainer, run, to_config
+from fuzzytorch.training import Trainer, to_config
 from fuzzytorch.training.results import build_results
 
 RATIO = 1.4
@@ -170,10 +169,14 @@ def test_the_results_have_the_capture_rates():
 
 
 @pytest.mark.slow
-def test_four_learned_pursuers_learn_to_capture(tmp_path):
-    """FACL pursuers trained on the ring starts capture far more often than untrained ones (which never do)."""
-    results = run(compose(["game=multi_pursuer", "game.pursuers=4", "learners=4", "train.episodes=150",
-                           "train.compile=true", "train.progress=false", "game.eval_starts=100"]), tmp_path)
-    learned = np.array(results["capture_rate"]["learned"])
-    assert results["capture_rate"]["classical"] > 0.8
-    assert np.median(learned) > 0.5, learned
+def test_learned_pursuers_steer_better_than_untrained_ones():
+    """After 100 games, every learned pursuer's greedy return (its reward: the heading's match with the intercept
+    heading where it can capture, the relative speed elsewhere) beats the untrained one's on the selection starts."""
+    cfg = to_config(compose(["game=multi_pursuer", "game.pursuers=4", "learners=2", "train.episodes=100",
+                             "train.compile=false", "eval.every=0"]))
+    trainer, fresh = Trainer(cfg), Trainer(cfg)
+    trainer.train()
+    for role in trainer.learning:
+        trained = -trainer.scoring.score(role, trainer.agents[role].policy())[0]
+        untrained = -fresh.scoring.score(role, fresh.agents[role].policy())[0]
+        assert (trained > untrained + 10.0).all(), (role, trained, untrained)

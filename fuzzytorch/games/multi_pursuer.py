@@ -97,16 +97,19 @@ class ClassicalPursuer:
     """The classical pursuer: the intercept heading where it can capture, else straight at the evader (its LOS).
 
     Works on a pursuer's observations ``(…, 3)`` ``(dx, dy, evader_heading)``, ``dx, dy`` the evader's position
-    relative to the pursuer, and returns headings ``(…)``.
+    relative to the pursuer, and returns headings ``(…)``.  With ``shadow``, where it cannot capture it takes the
+    evader's heading instead (the heading the reward asks for there: the smallest relative speed).
     """
 
     speed_ratio: float
+    shadow: bool = False
 
     def __call__(self, obs: Tensor) -> Tensor:
         rel, heading = obs[..., :2], obs[..., 2]
         zero = torch.zeros_like(rel)
         feasible, target = intercept(zero.unsqueeze(-2), rel, heading, self.speed_ratio)
-        return torch.where(feasible[..., 0], target[..., 0], line_of_sight(zero, rel))
+        otherwise = heading if self.shadow else line_of_sight(zero, rel)
+        return torch.where(feasible[..., 0], target[..., 0], otherwise)
 
 
 @dataclass(frozen=True)

@@ -75,14 +75,19 @@ class MultiPursuerGameConfig:
 
         return rng.learner_keys(EVALUATION_SEED, 1 if self.start == "matlab" else self.eval_starts).to(device)
 
+    def classical_times(self) -> np.ndarray:
+        """The classical pursuers' capture times ``(S,)`` over the evaluation starts (NaN: no capture)."""
+        game = self.protocol_game(None, None)
+        return play(game, game.strategies(), self.evaluation_keys(), 1).capture_time[0].cpu().numpy()
+
     def results(self, trainer: Any, controllers: tuple[str, ...]) -> dict:
         """``capture_rate`` and ``median_capture_time_s`` over the evaluation starts: ``classical`` (every pursuer
         classical; one number) and ``learned`` (every pursuer its learner's final controller; per learner, None for
         a learner that diverged), and ``learned_best`` with the best controllers where the run kept them."""
         game, keys = trainer.game, self.evaluation_keys(trainer.device)
         strategies = game.strategies()
-        classical = play(game, strategies, keys, 1).capture_time.cpu().numpy()
-        rate, median = {"classical": _rate(classical[0])}, {"classical": _median(classical[0])}
+        classical = self.classical_times()
+        rate, median = {"classical": capture_rate(classical)}, {"classical": median_time(classical)}
         frozen = trainer.frozen.cpu().numpy()
         for controller in controllers if trainer.learning else ():
             key = "learned" if controller == "final" else "learned_best"
@@ -91,8 +96,8 @@ class MultiPursuerGameConfig:
                 agent = trainer.agents[role]
                 players[role] = agent.policy() if controller == "final" else agent.policy(trainer.best_actor[role])
             times = play(game, players, keys, trainer.L).capture_time.cpu().numpy()
-            rate[key] = [None if frozen[k] else _rate(times[k]) for k in range(trainer.L)]
-            median[key] = [None if frozen[k] else _median(times[k]) for k in range(trainer.L)]
+            rate[key] = [None if frozen[k] else capture_rate(times[k]) for k in range(trainer.L)]
+            median[key] = [None if frozen[k] else median_time(times[k]) for k in range(trainer.L)]
         return {"capture_rate": rate, "median_capture_time_s": median, "evaluation_starts": int(keys.shape[0]),
                 "encircles": game.encircles()}
 
@@ -109,11 +114,13 @@ class MultiPursuerGameConfig:
         return "\n".join([*lines, ""])
 
 
-def _rate(times: np.ndarray) -> float:
+def capture_rate(times: np.ndarray) -> float:
+    """The share of capture times that are finite (NaN: no capture), rounded to 4 places."""
     return round(float(np.isfinite(times).mean()), 4)
 
 
-def _median(times: np.ndarray) -> float | None:
+def median_time(times: np.ndarray) -> float | None:
+    """The median of the finite capture times (s), None without any."""
     finite = times[np.isfinite(times)]
     return round(float(np.median(finite)), 3) if finite.size else None
 
