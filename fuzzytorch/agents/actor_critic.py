@@ -43,6 +43,11 @@ class FuzzyActorCriticConfig:
         actor_lr_start, actor_lr_end: the actor's rate ξ, likewise (eq. (39): 0.01 to 0.001).
         exploration_std: σ_n of the Gaussian exploration noise (§6.2: 0.08).
         exploration_decay: "none" (QLFIS) or "inverse_episode" (σ_n / i, Dai et al.'s schedule in §6.3).
+        lr_decay: null (the linear schedules of eqs. (38)–(39)), or a factor in (0, 1]: both rates are
+            ``*_lr_start × lr_decay^(i−1)`` in episode ``i`` (the ``_end`` values unused; Awheda & Schwartz's
+            multi-pursuer code: 0.999 a game).
+        exploration_std_decay: null (``exploration_decay`` decides), or a factor in (0, 1]: σ_n is
+            ``exploration_std × exploration_std_decay^(i−1)`` in episode ``i`` (their code: 0.99 a game).
         n_mfs: Gaussian sets per input (3: N, Z, P).
         bootstrap_on_truncation: at the 60 s time limit, bootstrap from the next state's value (the limit is not a
             terminal state of the game); False treats it as terminal.
@@ -61,6 +66,8 @@ class FuzzyActorCriticConfig:
     actor_lr_end: float = 0.001
     exploration_std: float = 0.08
     exploration_decay: str = "none"
+    lr_decay: float | None = None
+    exploration_std_decay: float | None = None
     n_mfs: int = 3
     bootstrap_on_truncation: bool = True
     tune_inputs: bool = True
@@ -76,6 +83,9 @@ class FuzzyActorCriticConfig:
             check_range(p, name, getattr(self, name), 0, None)
         check_range(p, "exploration_std", self.exploration_std, 0, None, low_open=True)
         check_choice(p, "exploration_decay", self.exploration_decay, ("none", "inverse_episode"))
+        for name in ("lr_decay", "exploration_std_decay"):
+            if getattr(self, name) is not None:
+                check_range(p, name, getattr(self, name), 0.0, 1.0, low_open=True)
         check_range(p, "n_mfs", self.n_mfs, 2, 9)
         for name in ("delta_range", "delta_dot_range", "mf_overlap"):
             check_range(p, name, getattr(self, name), 0, None, low_open=True)
@@ -161,7 +171,8 @@ def episode_schedules(cfg: FuzzyActorCriticConfig, state: State, mask: Tensor, e
                       ) -> State:
     """``state`` with the learning rates and the exploration noise of the learners in ``mask`` (bool ``(L,)``) set
     for their episode ``episode`` (``(L,)``, 1-based) of ``episodes``: ``critic_lr`` by eq. (38), ``actor_lr`` by
-    eq. (39), ``noise_std`` by ``cfg.exploration_decay``."""
+    eq. (39), ``noise_std`` by ``cfg.exploration_decay`` — or, where ``cfg.lr_decay`` / ``cfg.exploration_std_decay``
+    is given, geometrically: the start × the factor ``^(episode − 1)``."""
     progress = (episode.to(state["critic_lr"].dtype) / episodes).clamp(max=1.0)  # a grown budget holds the end
     eta = cfg.critic_lr_start - (cfg.critic_lr_start - cfg.critic_lr_end) * progress  # eq. (38)
     xi = cfg.actor_lr_start - (cfg.actor_lr_start - cfg.actor_lr_end) * progress  # eq. (39)
@@ -171,6 +182,12 @@ def episode_schedules(cfg: FuzzyActorCriticConfig, state: State, mask: Tensor, e
     if cfg.exploration_decay == "inverse_episode":
         std = cfg.exploration_std / episode.to(state["noise_std"].dtype)
         new["noise_std"] = torch.where(mask, std, state["noise_std"])
+    steps = (episode - 1).to(state["critic_lr"].dtype)
+    geometric = {"critic_lr": (cfg.critic_lr_start, cfg.lr_decay), "actor_lr": (cfg.actor_lr_start, cfg.lr_decay),
+                 "noise_std": (cfg.exploration_std, cfg.exploration_std_decay)}
+    for name, (start, factor) in geometric.items():
+        if factor is not None:
+            new[name] = torch.where(mask, start * factor ** steps, state[name])
     return new
 
 
