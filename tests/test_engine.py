@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ from fuzzytorch.optim import Traces, td_lambda
 from fuzzytorch.training import Trainer
 from fuzzytorch.training import engine as engine_module
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
-from fuzzytorch.training.engine import Engine, Packer, should_compile
+from fuzzytorch.training.engine import Engine, Packer, padded_lanes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -229,10 +230,9 @@ def test_a_compiled_run_resumes_eagerly_exactly():
     assert_same_training(reference, second, atol=1e-8)
 
 
-def test_a_compiled_batch_is_its_single_learners_to_rounding():
-    """Learner k of a compiled batch plays the single compiled run with seed + k: the same episodes, the same
-    numbers to rounding (inductor's code for 3 learners and for 1 rounds differently; eagerly they are equal bit for
-    bit, tests/test_training.py)."""
+def test_a_compiled_batch_is_its_single_learners_bit_for_bit():
+    """Learner k of a compiled batch plays the single compiled run with seed + k, bit for bit: the compiled code
+    runs on 16 learner lanes either way (the learners padded), so every lane goes through the same vector code."""
     from torch._dynamo.utils import counters
 
     batch = make_trainer(3, compile=True, episodes=2)
@@ -240,24 +240,106 @@ def test_a_compiled_batch_is_its_single_learners_to_rounding():
     single = Trainer(Config(game=batch.cfg.game, train=batch.cfg.train, eval=batch.cfg.eval, learners=1, seed=2))
     graphs = counters["stats"]["unique_graphs"]
     single.train()
-    assert counters["stats"]["unique_graphs"] - graphs == 1  # one learner: size-1 dims never make it compile again
-    np.testing.assert_array_equal(batch.capture_step[2], single.capture_step[0])
-    for name, value in single.agents["pursuer"].state().items():
-        torch.testing.assert_close(batch.agents["pursuer"].state()[name][2:], value, rtol=0, atol=1e-12, msg=name)
+    assert batch.engine.lanes == single.engine.lanes == 16
+    assert counters["stats"]["unique_graphs"] - graphs == 0  # one learner runs on the batch's compiled chunk
+    assert_same_learner(batch, 2, single, 0)
+
+
+def assert_same_learner(batch: Trainer, k: int, single: Trainer, j: int = 0) -> None:
+    """Learner ``k`` of ``batch`` and learner ``j`` of ``single`` played the same, bit for bit."""
+    episodes = min(batch.E, single.E)  # (a grown run's records are longer)
+    for name in ("lengths", "capture_step", "returns", "td_abs"):
+        np.testing.assert_array_equal(getattr(batch, name)[k, :episodes], getattr(single, name)[j, :episodes],
+                                      err_msg=name)
+    assert int(batch.steps[k]) == int(single.steps[j]) > 0
+    for role in batch.learning:
+        assert batch.best_score[role][k] == single.best_score[role][j]
+        for name, value in single.agents[role].state().items():
+            assert torch.equal(batch.agents[role].state()[name][k], value[j]), (role, name)
+        for name, value in single.best_actor[role].items():
+            assert torch.equal(batch.best_actor[role][name][k], value[j]), (role, name)
+
+
+def assert_same_run(a: Trainer, b: Trainer) -> None:
+    """Two trainers of the same learners played the same, bit for bit."""
+    assert a.L == b.L
+    for k in range(a.L):
+        assert_same_learner(a, k, b, k)
+    assert a.eval_history[-1]["episode"] == b.eval_history[-1]["episode"]
+
+
+@pytest.fixture(scope="module")
+def compiled_batch() -> Trainer:
+    """Four learners, compiled, three episodes (the compiled chunk of this module's other QLFIS trainers)."""
+    trainer = make_trainer(4, compile=True, episodes=3)
+    trainer.train()
+    return trainer
+
+
+def test_the_last_learner_of_a_compiled_batch_of_four_is_the_compiled_run_of_its_seed(compiled_batch):
+    from torch._dynamo.utils import counters
+
+    k = 3
+    single = Trainer(dataclasses.replace(compiled_batch.cfg, learners=1, seed=k))
+    graphs = counters["stats"]["unique_graphs"]
+    single.train()
+    assert single.engine.compiled and counters["stats"]["unique_graphs"] == graphs  # the batch's compiled chunk
+    assert_same_learner(compiled_batch, k, single)
+
+
+def test_a_paused_compiled_run_resumes_to_the_straight_one_bit_for_bit(compiled_batch):
+    first = make_trainer(4, compile=True, episodes=1)
+    first.train()
+    assert first.status() == "paused"
+    second = make_trainer(4, compile=True, episodes=3)
+    second.load_state_dict(first.state_dict())
+    second.train()
+    assert_same_run(compiled_batch, second)
+
+
+def test_a_grown_compiled_run_is_the_straight_one_bit_for_bit(compiled_batch):
+    """A budget of 2 episodes grown to 3 on resume (the schedule's length kept) against 3 straight."""
+    def trainer(episodes: int) -> Trainer:
+        train = dataclasses.replace(compiled_batch.cfg.train, episodes=episodes, stop_after=None,
+                                    schedule_episodes=1000)
+        return Trainer(dataclasses.replace(compiled_batch.cfg, train=train))
+
+    first = trainer(2)
+    first.train()
+    grown = trainer(3)
+    grown.load_state_dict(first.state_dict())
+    grown.train()
+    assert first.status() == grown.status() == "finished"
+    assert_same_run(compiled_batch, grown)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_every_lane_of_a_larger_batch_is_its_single_run(dtype):
+    """17 learners run on 32 lanes (two blocks of 16), one learner on 16: learners 0, 5, 15 and 16 of the batch are
+    their single runs, bit for bit, in either precision."""
+    batch = Trainer(dataclasses.replace(make_trainer(17, compile=True, episodes=2).cfg, dtype=dtype))
+    batch.train()
+    assert batch.engine.lanes == 32
+    for k in (0, 5, 15, 16):
+        single = Trainer(dataclasses.replace(batch.cfg, learners=1, seed=k))
+        single.train()
+        assert_same_learner(batch, k, single)
 
 
 # ---------------------------------------------------------------------------------------------- the compile
-def test_compile_is_decided_by_learners_times_ticks_and_logged(caplog):
-    assert should_compile(1, 5 * 150)[0] is False  # a few test episodes: eager
-    assert should_compile(1, 1000 * 600)[0] is True  # python train.py
-    assert should_compile(512, 20 * 600)[0] is True  # a short run of many learners (was eager for 10 minutes)
+def test_the_engine_is_compiled_whatever_the_budget_and_says_so(caplog):
+    """No decision by the budget (a paused or grown run would switch engines, and so numbers, between its parts):
+    compiled unless train.compile=false.  Building a trainer compiles nothing yet."""
     with caplog.at_level(logging.INFO, logger="fuzzytorch"):
-        short = Trainer(Config(train=TrainConfig(episodes=1000, stop_after=5)))
-        long = Trainer(Config(train=TrainConfig(episodes=1000)))
-    assert not short.engine.compiled and long.engine.compiled
-    assert "eagerly" in caplog.text and "compiling" in caplog.text
-    forced = Trainer(Config(train=TrainConfig(episodes=5, compile=True)))
-    assert forced.engine.compiled
+        short = Trainer(Config(train=TrainConfig(episodes=1000, stop_after=1)))
+        long = Trainer(Config(train=TrainConfig(episodes=1000), learners=40))
+        eager = Trainer(Config(train=TrainConfig(episodes=1, compile=False)))
+    assert short.engine.compiled and long.engine.compiled and not eager.engine.compiled
+    assert (short.engine.lanes, long.engine.lanes) == (16, 48)
+    assert (short.engine_name, long.engine_name, eager.engine_name) == ("compiled", "compiled", "eager")
+    assert "engine: compiled, 40 learners on 48 lanes" in caplog.text and "engine: eager (train.compile=false)" in \
+        caplog.text
 
 
 def test_a_failed_compile_falls_back_to_eager_with_a_warning(caplog, monkeypatch):
@@ -310,6 +392,11 @@ def test_the_compile_cache_keys_on_the_loop_body():
     for scale, out in zip((first, first, other), outputs, strict=True):
         expected = ((1.0 * scale + 1.0) * scale + 1.0) * scale + 1.0
         torch.testing.assert_close(out, torch.full((4,), expected, dtype=torch.float64))
+
+
+def test_learners_are_padded_to_whole_blocks_of_16_lanes():
+    assert [padded_lanes(n) for n in (1, 2, 15, 16, 17, 32, 33, 1000, 1024)] == [16, 16, 16, 16, 32, 32, 48, 1008,
+                                                                                   1024]
 
 
 def test_the_packer_round_trips_any_state_learners_last():

@@ -3,23 +3,32 @@
 It knows the :class:`~fuzzytorch.training.tick.Tick` and the agent protocol, never an agent: every method and any
 agent a user writes run through the same code.  Two ways, the same functions:
 
-- **eager**: a Python loop over the tick (``train.compile=false``, and short runs).
-- **compiled**: the tick inside ``torch.while_loop``, compiled by ``torch.compile(fullgraph=True, dynamic=False)``
-  into one call of up to ``chunk`` ticks.  A loop and not ``chunk`` unrolled ticks, because inductor's code
-  generation is superlinear in graph size.  The loop carries the whole :class:`TickState` packed into one
-  ``(rows, L)`` tensor per dtype with the learners *last* (a compiled loop pays for every tensor it carries, and
-  with the learners innermost its loops vectorise); inside, every leaf is a ``(L, …)`` view again, so agents see
-  their usual shapes.
+- **eager**: a Python loop over the tick (``train.compile=false``, and when a compile fails).
+- **compiled** (the default, whatever the budget): the tick inside ``torch.while_loop``, compiled by
+  ``torch.compile(fullgraph=True, dynamic=False)`` into one call of up to ``chunk`` ticks.  A loop and not ``chunk``
+  unrolled ticks, because inductor's code generation is superlinear in graph size.  The loop carries the whole
+  :class:`TickState` packed into one ``(rows, lanes)`` tensor per dtype with the learners *last* (a compiled loop
+  pays for every tensor it carries, and with the learners innermost its loops vectorise); inside, every leaf is a
+  ``(lanes, …)`` view again, so agents see their usual shapes.
+
+**Batch invariance.**  The compiled code runs on :func:`padded_lanes` ``(L)`` lanes, whole blocks of :data:`LANES`
+(16): the learners, then inactive copies of learner 0 whose results are dropped.  Every learner lane then goes
+through the same full-width vector code (no scalar code for one learner, no masked tail), nothing mixes lanes
+(every random number is keyed by the learner's own counters), so learner ``k`` of any batch is bit for bit the
+compiled single run of seed ``seed + k`` (measured: every method, float64 and float32, 16 against 32 lanes;
+``tests/test_engine.py``).  The eager engine plays the same trajectories to float rounding only: torch's eager
+kernels and inductor's code round differently.
 
 The chunk stops early once no learner is left active (a lone learner's call ends with its episode).  A learner
 whose episode ended, or whose TD error went non-finite, sits still until the chunk ends; the trainer then ends its
-episode as after a single tick.  Because every random number is keyed by the learner's own counters, both ways
-play the same trajectories, to float rounding (``tests/test_engine.py``).
+episode as after a single tick.
 
-Compiling pays when the work is large: the decision (``compile=None``) compares the eager time the run's budget of
-learner-ticks would take with the time a compile takes, and is logged.  The compiled graph is cached on disk
-across processes (torch's FX graph cache, with ``while_loop`` marked cacheable: the loop's body is part of the
-key, see :func:`_cacheable_while_loop`), so a second run of the same shape skips inductor's code generation.
+**Compile once.**  Engines of one process with the same ``share`` key (the trainer's: the configuration without the
+seed, the learner count and the budget) and the same lanes call one compiled chunk: a batch and its single runs, a
+paused run and its resume, a sweep over seeds compile once.  Across processes the compiled graph is cached on disk
+(torch's FX graph cache, with ``while_loop`` marked cacheable: the loop's body is part of the key, see
+:func:`_cacheable_while_loop`), so a second run of the same shape skips inductor's code generation (not dynamo's
+tracing).
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ import logging
 import math
 import time
 import types
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Hashable, Iterator
 from dataclasses import dataclass
 
 import torch
@@ -47,17 +56,15 @@ log = logging.getLogger("fuzzytorch")
 COMPILE_OPTIONS = {"cpp_wrapper": True, "realize_opcount_threshold": 4, "realize_reads_threshold": 2}
 
 
-# The cost model of the automatic compile decision (seconds, measured on 2 CPU cores with torch 2.13): an eager
-# tick costs about EAGER_TICK_S plus EAGER_LEARNER_STEP_S per learner; a compile about COMPILE_S (less when cached).
-EAGER_TICK_S = 2e-3
-EAGER_LEARNER_STEP_S = 3e-6
-COMPILE_S = 20.0
+# The compiled code runs on a multiple of LANES learner lanes (padded with inactive copies): with the learners the
+# innermost, vectorised dim, every lane then goes through the same full-width vector code, with no scalar or
+# masked tail (x86 vectors hold 2-16 floats), so a learner's bits do not depend on how many share its batch.
+LANES = 16
 
 
-def should_compile(learners: int, ticks: int) -> tuple[bool, float]:
-    """Whether ``ticks`` ticks of ``learners`` learners repay a compile, and the eager time they would take."""
-    eager = ticks * (EAGER_TICK_S + EAGER_LEARNER_STEP_S * learners)
-    return eager > COMPILE_S, eager
+def padded_lanes(learners: int) -> int:
+    """The lanes the compiled engine runs ``learners`` on: the next multiple of :data:`LANES`."""
+    return -(-learners // LANES) * LANES
 
 
 # ---------------------------------------------------------------------------------------------- packing
@@ -113,6 +120,8 @@ class Packer:
 
 # ---------------------------------------------------------------------------------------------- the engine
 _ENGINES = itertools.count()
+_SHARED: dict[Hashable, Callable[..., Tensor]] = {}  # share key -> the chunk function the first engine compiled
+MAX_SHARED = 32  # compiled chunks a process keeps for later engines (the oldest goes first)
 
 
 def _own_code(function: Callable[..., tuple]) -> Callable[..., tuple]:
@@ -151,29 +160,38 @@ class Engine:
     """Plays up to ``chunk`` ticks of every learner per :meth:`run`; see the module docstring.
 
     Args:
-        tick: the pure tick (game and agents).
+        tick: the pure tick (game and agents) of ``learners`` learners.
         learners: ``L``.
         chunk: ticks per call at most.
-        compile: ``True``, ``False``, or ``None`` to decide by the work (``work_ticks``).
-        work_ticks: the run's budget in ticks (episodes × the longest episode), for ``compile=None``.
+        compile: compiled (default) or eager chunks.
+        lanes_tick: a function ``lanes -> Tick``, the same tick for ``lanes`` learners (its agents built for that many).  Given, the
+            compiled chunks run on :func:`padded_lanes` ``(L)`` lanes, so that learner ``k``'s numbers do not depend
+            on ``L``; without it, on ``L`` lanes.
+        share: a key that says what the tick computes besides its state (game, method, settings; not the seed nor
+            the learner count).  Engines of one process with equal keys and lanes share one compiled chunk: the
+            first compiles it, the others call it (a sweep, a resumed run, a batch and its single runs).
 
     Attributes:
         compiled: whether chunks run compiled (after a failed compile: ``False``).
+        lanes: the learner lanes of the compiled code (``L`` and its inactive padding).
         compile_seconds: the wall time of the first compiled call (tracing and compiling), once made; 0 eager.
+
+    Examples::
+
+        engine = Engine(trainer.tick_function, trainer.L, chunk=64)
+        result = engine.run(trainer.tick_state(), trainer.running)  # up to 64 ticks, written in place
     """
 
-    def __init__(self, tick: Tick, learners: int, chunk: int = 64, compile: bool | None = None,
-                 work_ticks: int | None = None) -> None:
+    def __init__(self, tick: Tick, learners: int, chunk: int = 64, compile: bool = True,
+                 lanes_tick: Callable[[int], Tick] | None = None, share: Hashable | None = None) -> None:
         self.tick = tick
         self.learners = learners
         self.chunk = chunk
-        if compile is None:
-            ticks = work_ticks if work_ticks is not None else 0
-            compile, eager = should_compile(learners, ticks)
-            log.info("engine: %d learners × up to %d ticks would take ~%.0f s eagerly against ~%.0f s to compile: "
-                     "%s (train.compile=%s forces it)", learners, ticks, eager, COMPILE_S,
-                     "compiling" if compile else "running eagerly", "false" if compile else "true")
         self.compiled = bool(compile)
+        self.lanes = padded_lanes(learners) if lanes_tick is not None else learners
+        self.share = None if share is None else (share, chunk, self.lanes)
+        self._lanes_tick = tick if self.lanes == learners else None
+        self._make_lanes_tick = lanes_tick
         self.compile_seconds = 0.0
         self._packer: Packer | None = None
         self._function: Callable[..., tuple] | None = None
@@ -199,7 +217,7 @@ class Engine:
         The flags are carried apart from the state so that the loop's condition reads only them; packing and
         unpacking happen inside the graph, where they cost next to nothing.
         """
-        packer, chunk, tick = self._packer, self.chunk, self.tick
+        packer, chunk, tick = self._packer, self.chunk, self._lanes_tick
 
         def cond(k: Tensor, flags: Tensor, *carry: Tensor) -> Tensor:
             return (k < chunk) & (running & (flags[0] == 0) & (flags[2] == 0)).any()
@@ -218,12 +236,21 @@ class Engine:
         return out[1]
 
     def _compile(self, args: tuple) -> Tensor | None:
-        log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, a few seconds "
-                 "when this shape is in torch's compile cache)", self.chunk, self.learners)
+        function = _SHARED.get(self.share)
+        if function is None:
+            log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, a few "
+                     "seconds when this shape is in torch's compile cache; %d lanes)", self.chunk, self.learners,
+                     self.lanes)
+            if self._lanes_tick is None:
+                self._lanes_tick = self._make_lanes_tick(self.lanes)
+            function = _own_code(self._chunk)
+        else:  # dynamo's code cache holds it: torch.compile of the same function and options traces nothing
+            log.info("engine: %d learners on the %d-lane chunk this process compiled already", self.learners,
+                     self.lanes)
         start = time.perf_counter()
         # (Turning vectorisation off for one learner would compile and tick ~20 % faster, but inductor 2.13 then
         # builds later vectorised graphs of the same process against the wrong headers: left on.)
-        compiled = torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        compiled = torch.compile(function, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
         try:
             with _cacheable_while_loop():
                 out = compiled(*args)
@@ -234,6 +261,10 @@ class Engine:
             return None
         self.compile_seconds = time.perf_counter() - start
         self._function = compiled
+        if self.share is not None and self.share not in _SHARED:
+            while len(_SHARED) >= MAX_SHARED:
+                del _SHARED[next(iter(_SHARED))]
+            _SHARED[self.share] = function
         log.info("engine: compiled in %.1f s", self.compile_seconds)
         return out
 
@@ -245,26 +276,36 @@ class Engine:
         """
         if self.compiled:
             leaves, spec = tree_flatten(s)
+            lanes, pad = self._lanes_in(leaves, running)
             if self._packer is None:
-                self._packer = Packer(s, self.learners)
+                self._packer = Packer(tree_unflatten(lanes[1:], spec), self.lanes)
             elif spec != self._packer.spec:
                 raise ValueError("the training state changed structure between chunks (an agent's state gained or "
                                  "lost an entry)")
-            # The compiled code is specialised on strides: a tensor with unusual ones (a view, or a size-1 dim with
-            # a stride of 2) is passed as a standard copy and written back, rather than compiled for again.
-            unusual = [(i, leaf) for i, leaf in enumerate(leaves) if leaf.stride() != _standard_strides(leaf.shape)]
-            for i, leaf in unusual:
-                leaves[i] = leaf.clone(memory_format=torch.contiguous_format)
-            args = (running, *leaves)
-            flags = self._function(*args) if self._function is not None else self._compile(args)
-            for i, leaf in unusual:
-                leaf.copy_(leaves[i])
+            flags = self._function(*lanes) if self._function is not None else self._compile(lanes)
+            for leaf, lane in zip(leaves, lanes[1:], strict=True):
+                if lane is not leaf:
+                    leaf.copy_(lane[:self.learners] if pad else lane)
             if flags is not None:
-                ended, captured, bad = (flags != 0).unbind(0)
+                ended, captured, bad = (flags[:, :self.learners] != 0).unbind(0)
                 return TickResult(s, ended, captured, bad)
         result = self._run_eager(s, running)  # (also after a failed compile)
         write_into(s, result.state)
         return TickResult(s, result.ended, result.captured, result.bad)
+
+    def _lanes_in(self, leaves: list[Tensor], running: Tensor) -> tuple[list[Tensor], int]:
+        """``[running, *leaves]`` on the compiled code's :attr:`lanes`: the learners, then ``pad`` inactive copies
+        of learner 0 (finite values that never move and whose results are dropped).
+
+        Without padding, a tensor of unusual strides (a view, or a size-1 dim with a stride of 2) is passed as a
+        standard copy and written back, rather than compiled for again (the compiled code is specialised on
+        strides)."""
+        pad = self.lanes - self.learners
+        if pad:
+            padded = [torch.cat([x, x[:1].expand(pad, *x.shape[1:])]) for x in leaves]
+            return [torch.cat([running, running.new_zeros(pad)]), *padded], pad
+        return [running, *(leaf if leaf.stride() == _standard_strides(leaf.shape) else
+                           leaf.clone(memory_format=torch.contiguous_format) for leaf in leaves)], 0
 
 
 def _standard_strides(shape: torch.Size) -> tuple[int, ...]:

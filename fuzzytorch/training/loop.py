@@ -9,6 +9,7 @@ exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -85,8 +86,6 @@ RECORD_BYTES = 5 * 8  # the four (L, E) records and an agent statistic (QLFIS: c
 def estimate_memory(cfg: Config) -> int:
     """About how many bytes a :class:`Trainer` of ``cfg`` needs: per learner, its records of every episode (twice:
     a checkpoint copies them) and :data:`STATE_COPIES` copies of its agents' state, times ``cfg.learners``."""
-    import dataclasses
-
     one = dataclasses.replace(cfg, learners=1, log=dataclasses.replace(cfg.log, learners=[]))
     keys, dtype = rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
     game = cfg.game.protocol_game(one, dtype)
@@ -157,17 +156,52 @@ class Trainer:
         # the evader learns).
         self.return_role = self.learning[0] if self.learning else self.roles[0]
         self.tick_function = Tick(self.game, self.agents, return_role=self.return_role)
-        self.engine = self._engine(done=0)
+        self.engine = self._engine()
         for role in self.learning:
             self._begin_episodes(role, torch.ones(L, dtype=torch.bool, device=self.device))
 
     # ------------------------------------------------------------------ helpers
-    def _engine(self, done: int) -> Engine:
-        """The engine for the episodes left after ``done`` (its automatic compile decision weighs that work)."""
-        left = max((self.cfg.train.stop_after or self.E) - done, 0) * self.game.max_steps  # ticks, at most
-        if not getattr(self.game, "pure", True):  # a game with side effects (a Gymnasium env): eager, a tick a call
+    def _engine(self) -> Engine:
+        """The engine: compiled unless ``train.compile=false`` (or the game has side effects: a Gymnasium env, eager
+        one tick a call), on learner lanes padded so that learner ``k``'s numbers do not depend on the batch."""
+        if not getattr(self.game, "pure", True):
+            log.info("engine: eager, one tick a call (the game is not a torch function)")
             return Engine(self.tick_function, self.L, 1, compile=False)
-        return Engine(self.tick_function, self.L, self.cfg.train.chunk, self.cfg.train.compile, work_ticks=left)
+        engine = Engine(self.tick_function, self.L, self.cfg.train.chunk, self.cfg.train.compile,
+                        lanes_tick=self._tick_for, share=self._tick_key())
+        if engine.compiled:
+            log.info("engine: compiled, %d learners on %d lanes (train.compile=false plays the same ticks eagerly, "
+                     "to float rounding)", self.L, engine.lanes)
+        else:
+            log.info("engine: eager (train.compile=false)")
+        return engine
+
+    def _tick_key(self) -> str:
+        """What the tick computes besides its state: the configuration without the seed, the learner count and the
+        settings that never enter a tick (budget, evaluation, logging), with the learning-rate schedule's length
+        and the thread count the code is compiled for (:class:`~fuzzytorch.training.engine.Engine`'s ``share``)."""
+        cfg = dataclasses.asdict(self.cfg)
+        for key in ("seed", "learners", "eval", "log", "resume"):
+            cfg.pop(key, None)
+        train = cfg["train"]
+        for key in ("episodes", "stop_after", "schedule_episodes", "checkpoint_every", "progress"):
+            train.pop(key)
+        train["schedule_length"] = self.cfg.train.schedule_length
+        classes = [f"{type(x).__module__}.{type(x).__qualname__}" for x in (self.game, *self.agents.values())]
+        return repr((cfg, torch.get_num_threads(), classes))
+
+    def _tick_for(self, lanes: int) -> Tick:
+        """The same tick for ``lanes`` learners: the game and its agents built for that many (the engine's padded
+        lanes; the agents are shells, every tensor they learn with comes from the state it passes)."""
+        cfg = dataclasses.replace(self.cfg, learners=lanes, log=dataclasses.replace(self.cfg.log, learners=[]))
+        keys = rng.learner_keys(cfg.seed, lanes).to(self.device)
+        agents = {role: build_agent(cfg, role, self.game, keys, self.dtype, self.strategies) for role in self.roles}
+        return Tick(self.game, agents, return_role=self.return_role)
+
+    @property
+    def engine_name(self) -> str:
+        """``"compiled"`` or ``"eager"``: how the ticks of this run are played (after a failed compile, eager)."""
+        return "compiled" if self.engine.compiled else "eager"
 
     def _starts_for(self, episode: Tensor) -> Tensor:
         """The two-car game: each learner's evader start for ``episode`` (drawn from the 64 training starts by its
@@ -452,8 +486,6 @@ class Trainer:
 
     def load_state_dict(self, state: dict) -> None:
         load_trainer_state(self, state)
-        if self.cfg.train.compile is None:  # decide again, on the work that is left
-            self.engine = self._engine(done=self.completed_episodes())
 
 
 def _clone(state: dict[str, Tensor]) -> dict[str, Tensor]:
