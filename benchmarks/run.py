@@ -8,8 +8,8 @@ Sections (``--only``):
 
 - ``ticks``: full training of every method the engine runs (actor, critic, traces, game, episode restarts; no
   selection games) at L = 1, 64, 1024, 4096 learners, compiled (and eager at small L): µs per tick, learner-steps/s,
-  the compile's wall time.  One thread below 256 learners, as ``fuzzytorch.training.run`` does; both thread counts
-  from 1024 on.
+  the compile's wall time.  One thread, as ``fuzzytorch.training.run`` does by default (``train.threads``); both
+  thread counts from 1024 on.
 - ``compile``: the compile of one configuration cold (an empty compile cache), warm in a new process (the cache
   filled) and warm in the same process (a second trainer of the same shape, as in a sweep), wall seconds.
 - ``single``: ``python train.py`` (its defaults: one learner, 1000 episodes of case 1) as a whole process, cold and
@@ -73,8 +73,8 @@ def engine_methods() -> list[str]:
 
 
 def run_policy_threads(learners: int) -> int:
-    """The thread count :func:`fuzzytorch.training.run` uses."""
-    return 1 if learners < 256 else CORES
+    """The thread count :func:`fuzzytorch.training.run` uses: ``train.threads``, 1 by default, any ``learners``."""
+    return 1
 
 
 # ---------------------------------------------------------------------------------------------- training rate

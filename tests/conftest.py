@@ -13,8 +13,18 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def eager_unless_asked(overrides: list[str]) -> list[str]:
+    """``overrides`` with ``train.compile=false`` unless they name ``train.compile`` or resume a run (which keeps
+    its own): the test runs are a few episodes each, and a compile costs 10-30 s (more on a loaded machine), so
+    the tests run eagerly unless they ask for the compiled engine (tests/test_engine.py and the equivalence tests)."""
+    if any(o.lstrip("+~").startswith(("train.compile=", "resume=")) for o in overrides):
+        return list(overrides)
+    return [*overrides, "train.compile=false"]
+
+
 def compose(overrides: list[str] | None = None):
-    """The config ``python train.py <overrides>`` would run, composed by Hydra's compose API."""
+    """The config ``python train.py <overrides>`` would run, composed by Hydra's compose API (eagerly unless the
+    overrides name ``train.compile``: :func:`eager_unless_asked`)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
@@ -22,13 +32,14 @@ def compose(overrides: list[str] | None = None):
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return hydra_compose("config", overrides=overrides or [])
+        return hydra_compose("config", overrides=eager_unless_asked(overrides or []))
 
 
 def run_train_py(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python train.py <args>`` (eagerly unless the args name ``train.compile``: :func:`eager_unless_asked`)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), *eager_unless_asked(args)], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
 
 
 def read_results(out: Path) -> dict:

@@ -18,7 +18,7 @@ from fuzzytorch.training import Trainer, run, to_config
 
 F64 = torch.float64
 RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
-               "compile_time_s", "steps", "evaluation", "diverged"}
+               "compile_time_s", "engine", "steps", "evaluation", "diverged"}
 
 
 def obs(*rows: tuple[float, float]) -> torch.Tensor:

@@ -443,9 +443,9 @@ def test_results_arrays_are_exact_copies_after_resume(paused, tmp_path):
 @pytest.mark.slow
 def test_a_training_killed_at_any_moment_resumes_to_the_uninterrupted_result(tmp_path):
     """kill -9 of train.py while it checkpoints every episode, then the printed resume command: no work is lost
-    beyond the last checkpoint, and the result is the uninterrupted run's."""
+    beyond the last checkpoint, and the result is the uninterrupted run's, in the default (compiled) engine."""
     args = ["train.episodes=12", "learners=2", "game.max_steps=100", "train.checkpoint_every=1", "eval.every=3",
-            "train.progress=false"]
+            "train.progress=false", "train.compile=true"]
     straight = run(compose(args), tmp_path / "straight")
     out = tmp_path / "killed"
     env = dict(os.environ, PYTHONPATH=str(ROOT))

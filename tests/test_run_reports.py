@@ -14,6 +14,7 @@ import torch
 from conftest import compose, run_train_py
 
 from fuzzytorch.training import RunRefused, Trainer, run, to_config
+from fuzzytorch.training.config import Config, TrainConfig, resume_config
 from fuzzytorch.training.loop import estimate_memory
 
 run_module = importlib.import_module("fuzzytorch.training.run")  # the module, not the function of that name
@@ -62,11 +63,36 @@ def test_the_compile_is_announced_before_it_starts_and_kept_out_of_the_learning_
     assert results["learning_time_s"] < wall - 1.5  # the compile is not learning time (nor in charts/SPS)
 
 
-@pytest.mark.parametrize(("learners", "episodes", "compiled"), [(512, 20, True), (1, 5, False), (1, 1000, True)])
-def test_the_compile_decision_counts_learners_and_ticks(learners, episodes, compiled):
-    """The issue's case: learners=512 train.episodes=20 ran eagerly for over 10 minutes."""
-    trainer = Trainer(to_config(compose([f"learners={learners}", f"train.episodes={episodes}"])))
-    assert trainer.engine.compiled is compiled
+@pytest.mark.parametrize(("learners", "episodes"), [(512, 20), (1, 5), (1, 1000)])
+def test_the_engine_is_compiled_by_default_whatever_the_budget(learners, episodes):
+    """learners=512 train.episodes=20 once ran eagerly for over 10 minutes, and a short budget's eager first part
+    made a paused run differ from the straight one: the default is compiled, for every budget."""
+    cfg = Config(learners=learners, train=TrainConfig(episodes=episodes))
+    assert (cfg.train.compile, cfg.train.threads) == (True, 1)
+    assert Trainer(cfg).engine.compiled  # (building the trainer compiles nothing yet)
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1025])
+def test_a_thread_count_outside_1_to_1024_is_refused_at_composition(threads):
+    with pytest.raises(ValueError, match=rf"train.threads must be in \[1, 1024\], got {threads}"):
+        to_config(compose([f"train.threads={threads}"]))
+
+
+def test_a_run_sets_its_threads_records_its_engine_and_warns_when_a_resume_changes_it(tmp_path, caplog):
+    threads = torch.get_num_threads()
+    try:
+        results = run(compose(["train.episodes=2", "train.stop_after=1", *SMALL, "train.threads=2"]), tmp_path / "a")
+        assert torch.get_num_threads() == 2 and results["engine"] == "eager"
+    finally:
+        torch.set_num_threads(threads)
+    payload = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
+    assert payload["engine"] == "eager"
+    payload["engine"] = "compiled"  # as if the first part had run compiled
+    torch.save(payload, tmp_path / "a" / "last.pt")
+    caplog.set_level(logging.WARNING, logger="fuzzytorch")
+    resumed = run(resume_config(tmp_path / "a" / "last.pt", {"train.compile": False}), tmp_path / "a")
+    assert resumed["status"] == "finished" and resumed["engine"] == "eager"
+    assert f"{tmp_path / 'a' / 'last.pt'} was played by the compiled engine, this part runs eager" in caplog.text
 
 
 def test_too_many_learners_for_the_memory_are_refused_with_the_estimate(tmp_path, monkeypatch):
@@ -92,12 +118,13 @@ def test_train_py_refuses_too_many_learners_in_one_line(tmp_path):
     assert "refused: learners=1048576 with train.episodes=1000 needs about" in proc.stdout + proc.stderr
 
 
-def test_a_resumed_run_decides_about_compiling_on_the_episodes_left():
-    cfg = to_config(compose(["learners=1", "train.episodes=1000"]))
+def test_a_resumed_run_keeps_its_engine_whatever_the_episodes_left():
+    """Once the engine was chosen by the episodes left, and a resumed run could switch: no longer."""
+    cfg = Config(learners=1, train=TrainConfig(episodes=1000))
     trainer = Trainer(cfg)
-    assert trainer.engine.compiled  # 1000 episodes of one learner repay a compile
+    assert trainer.engine.compiled
     state = trainer.state_dict()
-    state["counters"]["episode"] = torch.tensor([999])  # 2 episodes left: not worth 20 s
+    state["counters"]["episode"] = torch.tensor([999])  # 2 episodes left
     resumed = Trainer(cfg)
     resumed.load_state_dict(state)
-    assert not resumed.engine.compiled
+    assert resumed.engine.compiled

@@ -15,7 +15,7 @@ from fuzzytorch.training.loop import AllLearnersDiverged, training_starts
 
 TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
 RESULT_KEYS = {"game", "method", "seed", "learners", "episodes", "completed_episodes", "status", "learning_time_s",
-               "compile_time_s", "steps", "evaluation", "diverged"}
+               "compile_time_s", "engine", "steps", "evaluation", "diverged"}
 ROW_KEYS = {"evader_start", "pursuer", "evader", "controller", "capture_time_s"}
 
 
@@ -42,7 +42,7 @@ def test_train_py_end_to_end(tmp_path):
     assert "classical" in proc.stdout and "paper qlfis" in proc.stdout  # the summary table
     log_file = (out / "train.log").read_text()
     for text in (proc.stdout, log_file):  # the console and Hydra's log file, without a terminal
-        assert "engine: 2 learners × up to 3000 ticks would take" in text  # what it decided about compiling
+        assert "engine: eager (train.compile=false)" in text  # which engine plays the ticks
         assert "episode 5/5: capture rate" in text  # progress lines instead of the bar
 
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator

@@ -6,6 +6,9 @@ from __future__ import annotations
 import math
 
 MAX_LEARNERS = 1 << 20
+# train.threads, torch.set_num_threads of a run: 1 by default, as more were measured 10-100x slower at 1024+
+# learners whenever another job held a core; more pays only on free cores (and more than the cores never)
+MAX_THREADS = 1024
 # Presets validated at one budget (train.episodes; their schedules follow it): method -> (episodes, what was measured
 # there, what was measured below).  Composing one with a smaller budget logs a warning saying so.
 VALIDATED_BUDGETS = {

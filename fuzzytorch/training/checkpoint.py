@@ -52,11 +52,12 @@ def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
 
 
 def checkpoint_payload(trainer: Trainer, best: bool = False) -> dict:
-    """What ``last.pt`` (``best=False``) or ``best.pt`` holds: the configuration and the whole training state; in
-    ``best.pt`` also each learner's best controller, by role."""
+    """What ``last.pt`` (``best=False``) or ``best.pt`` holds: the configuration, the whole training state and the
+    engine that played it (``"compiled"`` or ``"eager"``); in ``best.pt`` also each learner's best controller, by
+    role."""
     state = trainer.state_dict()
     payload = {"format": FORMAT, "version": VERSION, "kind": "best" if best else "last",
-               "config": dataclasses.asdict(trainer.cfg), "trainer": state}
+               "config": dataclasses.asdict(trainer.cfg), "trainer": state, "engine": trainer.engine_name}
     if best:
         payload["best_actor"] = {role: state["best"][role]["actor"] for role in trainer.learning}
     return payload

@@ -24,7 +24,7 @@ from fuzzytorch import paper
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.agents import METHODS, QLFISConfig
 from fuzzytorch.games import PursuitEvasion
-from fuzzytorch.training.bounds import BOUNDS, MAX_EXTENT, MAX_LEARNERS, VALIDATED_BUDGETS
+from fuzzytorch.training.bounds import BOUNDS, MAX_EXTENT, MAX_LEARNERS, MAX_THREADS, VALIDATED_BUDGETS
 from fuzzytorch.training.checkpoint import CheckpointError, completed_episodes, read_checkpoint
 from fuzzytorch.training.game_configs import GAMES, TwoCarHooks
 
@@ -100,11 +100,11 @@ class TrainConfig:
     start_extent: float = 10.0
     checkpoint_every: int = 100  # episodes (of the slowest learner) between checkpoints
     progress: bool = True  # a progress bar when stderr is a terminal
-    # The engine plays up to `chunk` ticks of every learner per call (a lone learner's call ends with its episode),
-    # compiled (true), eagerly (false: the same functions, one tick at a time) or, null, compiled when the work
-    # (learners × ticks) is large enough to repay the compile (training/engine.py)
+    # The engine plays up to `chunk` ticks per call, compiled (true, whatever the budget: a paused, grown or batched
+    # run plays the same numbers) or eagerly (false; also when the compile fails); `threads`: see bounds.py
     chunk: int = 64
-    compile: bool | None = None
+    compile: bool = True
+    threads: int = 1
 
     def __post_init__(self) -> None:
         check_range("train", "episodes", self.episodes, 1, None)
@@ -116,6 +116,8 @@ class TrainConfig:
         check_range("train", "start_extent", self.start_extent, 0, None, low_open=True)
         check_range("train", "checkpoint_every", self.checkpoint_every, 1, None)
         check_range("train", "chunk", self.chunk, 1, 4096)
+        self.compile = True if self.compile is None else self.compile  # None: older runs' "decide by the budget"
+        check_range("train", "threads", self.threads, 1, MAX_THREADS)
 
     @property
     def schedule_length(self) -> int:
@@ -398,7 +400,7 @@ def config_from_dict(data: dict) -> Config:
 # only grow; the learning-rate schedule keeps its length (train.schedule_episodes) so that a grown run continues as
 # the same run would have.
 RESUMABLE = ("train.episodes", "train.stop_after", "train.checkpoint_every", "train.progress", "train.chunk",
-             "train.compile", "eval.positions", "log.*", "device", "resume")
+             "train.compile", "train.threads", "eval.positions", "log.*", "device", "resume")
 
 
 def saved_config(payload: dict, path: str | os.PathLike) -> Config:

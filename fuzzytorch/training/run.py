@@ -73,7 +73,7 @@ def run(cfg: Any, out_dir: str | os.PathLike, payload: dict | None = None,
             return results
         if cfg.method.name == "classical":  # nothing learns: nothing to compile, nor a line deciding it
             cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, compile=False))
-        torch.set_num_threads(1 if cfg.learners < 256 else max(1, torch.get_num_threads()))
+        torch.set_num_threads(cfg.train.threads)
         trainer = Trainer(cfg)
         if payload is not None:
             load_training_state(trainer, payload, cfg.resume)
@@ -82,6 +82,11 @@ def run(cfg: Any, out_dir: str | os.PathLike, payload: dict | None = None,
         if payload is not None:
             log.info("resumed from %s at episode %d of %d", cfg.resume, trainer.completed_episodes(),
                      cfg.train.episodes)
+            before = payload.get("engine")
+            if before is not None and before != trainer.engine_name:
+                log.warning("%s was played by the %s engine, this part runs %s (train.compile=%s): the run goes on to "
+                            "float rounding, not bit for bit as one run", cfg.resume, before, trainer.engine_name,
+                            str(cfg.train.compile).lower())
         return _train_and_report(trainer, out)
 
 
