@@ -13,11 +13,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def eager_unless_asked(overrides: list[str]) -> list[str]:
-    """``overrides`` with ``train.compile=false`` unless they name ``train.compile`` or resume a run (which keeps
-    its own): the test runs are a few episodes each, and a compile costs 10-30 s (more on a loaded machine), so
-    the tests run eagerly unless they ask for the compiled engine (tests/test_engine.py and the equivalence tests)."""
-    if any(o.lstrip("+~").startswith(("train.compile=", "resume=")) for o in overrides):
+def eager_unless_asked(overrides: list[str], keep: tuple[str, ...] = ("train.compile=",)) -> list[str]:
+    """``overrides`` with ``train.compile=false`` unless one of them starts with one of ``keep``: the test runs are
+    a few episodes each, and a compile costs 10-30 s (more on a loaded machine), so the tests run eagerly unless
+    they ask for the compiled engine (tests/test_engine.py and the equivalence tests)."""
+    if any(o.lstrip("+~").startswith(keep) for o in overrides):
         return list(overrides)
     return [*overrides, "train.compile=false"]
 
@@ -36,10 +36,12 @@ def compose(overrides: list[str] | None = None):
 
 
 def run_train_py(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    """``python train.py <args>`` (eagerly unless the args name ``train.compile``: :func:`eager_unless_asked`)."""
+    """``python train.py <args>`` (eagerly unless the args name ``train.compile``, or resume a run, which keeps its
+    own engine: :func:`eager_unless_asked`)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, str(ROOT / "train.py"), *eager_unless_asked(args)], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+    args = eager_unless_asked(args, keep=("train.compile=", "resume="))
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 def read_results(out: Path) -> dict:

@@ -15,9 +15,9 @@ agent a user writes run through the same code.  Two ways, the same functions:
 (16): the learners, then inactive copies of learner 0 whose results are dropped.  Every learner lane then goes
 through the same full-width vector code (no scalar code for one learner, no masked tail), nothing mixes lanes
 (every random number is keyed by the learner's own counters), so learner ``k`` of any batch is bit for bit the
-compiled single run of seed ``seed + k`` (measured: every method, float64 and float32, 16 against 32 lanes;
-``tests/test_engine.py``).  The eager engine plays the same trajectories to float rounding only: torch's eager
-kernels and inductor's code round differently.
+compiled single run of seed ``seed + k`` (``tests/test_engine.py``; checked too for Dai, Q(λ) and FACL at 17
+learners, 32 lanes, against their single runs, 16 lanes).  The eager engine plays the same trajectories to float
+rounding only: torch's eager kernels and inductor's code round differently.
 
 The chunk stops early once no learner is left active (a lone learner's call ends with its episode).  A learner
 whose episode ended, or whose TD error went non-finite, sits still until the chunk ends; the trainer then ends its
