@@ -15,9 +15,9 @@ agent a user writes run through the same code.  Two ways, the same functions:
 (16): the learners, then inactive copies of learner 0 whose results are dropped.  Every learner lane then goes
 through the same full-width vector code (no scalar code for one learner, no masked tail), nothing mixes lanes
 (every random number is keyed by the learner's own counters), so learner ``k`` of any batch is bit for bit the
-compiled single run of seed ``seed + k`` (``tests/test_engine.py``; checked too for Dai, Q(λ) and FACL at 17
-learners, 32 lanes, against their single runs, 16 lanes).  The eager engine plays the same trajectories to float
-rounding only: torch's eager kernels and inductor's code round differently.
+compiled single run of seed ``seed + k`` (``tests/test_engine.py``; checked too for Dai, Q(λ), FACL, and FACL on
+Pendulum, at 17 learners, 32 lanes, against their single runs, 16 lanes).  The eager engine plays the same
+trajectories to float rounding only: torch's eager kernels and inductor's code round differently.
 
 The chunk stops early once no learner is left active (a lone learner's call ends with its episode).  A learner
 whose episode ended, or whose TD error went non-finite, sits still until the chunk ends; the trainer then ends its
@@ -164,9 +164,9 @@ class Engine:
         learners: ``L``.
         chunk: ticks per call at most.
         compile: compiled (default) or eager chunks.
-        lanes_tick: a function ``lanes -> Tick``, the same tick for ``lanes`` learners (its agents built for that many).  Given, the
-            compiled chunks run on :func:`padded_lanes` ``(L)`` lanes, so that learner ``k``'s numbers do not depend
-            on ``L``; without it, on ``L`` lanes.
+        lanes_tick: a function ``lanes -> Tick``, the same tick for ``lanes`` learners (its agents built for that
+            many).  Given, the compiled chunks run on :func:`padded_lanes` ``(L)`` lanes, so that learner ``k``'s
+            numbers do not depend on ``L``; without it, on ``L`` lanes.
         share: a key that says what the tick computes besides its state (game, method, settings; not the seed nor
             the learner count).  Engines of one process with equal keys and lanes share one compiled chunk: the
             first compiles it, the others call it (a sweep, a resumed run, a batch and its single runs).
