@@ -199,8 +199,11 @@ class Trainer:
         return Tick(self.game, agents, return_role=self.return_role)
 
     @property
-    def engine_name(self) -> str:
-        """``"compiled"`` or ``"eager"``: how the ticks of this run are played (after a failed compile, eager)."""
+    def engine_name(self) -> str | None:
+        """``"compiled"`` or ``"eager"``: how the ticks of this run are played (after a failed compile, eager); None
+        for a method that trains outside the engine (Stable-Baselines3's: the trainer only keeps its books)."""
+        if METHODS[self.cfg.method.name].runner is not None:
+            return None
         return "compiled" if self.engine.compiled else "eager"
 
     def _starts_for(self, episode: Tensor) -> Tensor:

@@ -59,7 +59,7 @@ def build_results(trainer: Trainer, status: str = "finished") -> dict:
         "status": status,
         "learning_time_s": round(trainer.learning_time, 3),
         "compile_time_s": round(trainer.compile_time, 3),
-        "engine": trainer.engine_name,
+        **({"engine": trainer.engine_name} if trainer.engine_name else {}),  # (not for a method outside the engine)
         "steps": trainer.total_steps(),
         "evaluation": rows,
         "diverged": [d.as_dict() for d in trainer.divergences],
