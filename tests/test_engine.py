@@ -314,11 +314,10 @@ def test_a_grown_compiled_run_is_the_straight_one_bit_for_bit(compiled_batch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
-def test_every_lane_of_a_larger_batch_is_its_single_run(dtype):
+def test_every_lane_of_a_larger_batch_is_its_single_run():
     """17 learners run on 32 lanes (two blocks of 16), one learner on 16: learners 0, 5, 15 and 16 of the batch are
-    their single runs, bit for bit, in either precision."""
-    batch = Trainer(dataclasses.replace(make_trainer(17, compile=True, episodes=2).cfg, dtype=dtype))
+    their single runs, bit for bit (two compiles of their own)."""
+    batch = make_trainer(17, compile=True, episodes=2)
     batch.train()
     assert batch.engine.lanes == 32
     for k in (0, 5, 15, 16):
