@@ -17,8 +17,8 @@ CONF = ROOT / "conf"
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["game=case9"], "game=case9: no such game; did you mean game=case3? (one of case1, case2, case3, "
-                     "case3_distance, gymnasium, mountain_car_continuous, pendulum)"),
+    (["game=case9"], "game=case9: no such game; did you mean game=case3? (one of cartpole, case1, case2, "
+                     "case3, case3_distance, gymnasium, mountain_car_continuous, pendulum)"),
     (["method=qlfsi"], "method=qlfsi: no such method; did you mean method=qlfis?"),
     (["train.epsiodes=5"], "train.epsiodes is not a setting; did you mean train.episodes?"),
     (["+train.epsiodes=5"], "train.epsiodes is not a setting; did you mean train.episodes?"),
@@ -29,6 +29,9 @@ CONF = ROOT / "conf"
     (["method.gamma=2"], "invalid configuration: method.gamma must be in (0, 1], got 2.0"),
     (["eval.positions=[[0,0.05]]"], "eval.positions must be farther than the capture radius"),
     (["x=("], "cannot read the override 'x=('"),
+    # the game's yaml tunes the actor-critics' settings: the refusal says why the method cannot play it at all
+    (["game=pendulum", "method=fql"], "invalid configuration: method=fql needs a discrete action; game=pendulum has "
+                                      "Box(names=('torque',)"),
     (["-m", "seed=0,1", "method=qlfis,qlfsi"], "method=qlfsi: no such method"),  # every job of a sweep
 ])
 def test_a_bad_command_line_is_one_line_naming_the_parameter(argv, message, tmp_path):

@@ -197,3 +197,37 @@ def test_learns_cartpole() -> None:
     agent, state, _ = train_cartpole(16, 300, seed=16)
     final = greedy_returns(agent, state, gymnasium_starts(100)).mean(1)
     assert int((final >= 475).sum()) >= 10 and final.median() >= 475
+
+
+def test_the_trainer_trains_as_fuzzy_q_learnings_own_loop() -> None:
+    """``python train.py game=cartpole`` plays the same agent through the engine (eagerly here: the same functions
+    the compiled engine traces): every learner's returns and q-values equal, bit for bit, those of the plain loop
+    of ``benchmarks/fql_cartpole.py`` (the same kernels on both sides)."""
+    from conftest import compose
+
+    from fuzzytorch.training import to_config
+    from fuzzytorch.training.loop import Trainer
+
+    cfg = to_config(compose(["game=cartpole", "learners=3", "train.episodes=4", "train.compile=false",
+                             "train.progress=false", "eval.every=0", "method.n_mfs=3", "method.lr_start=0.1"]))
+    trainer = Trainer(cfg)
+    while bool(trainer.running.any()):
+        trainer.step()
+    _, state, returns = train_cartpole(3, 4, n_mfs=3, lr_start=0.1)
+    assert torch.equal(torch.from_numpy(trainer.returns), returns)
+    assert torch.equal(trainer.agents["agent"].state()["fis.consequents"], state["fis.consequents"])
+
+
+@pytest.mark.slow
+@pytest.mark.learning
+def test_train_py_meets_gymnasiums_threshold_on_cartpole(tmp_path) -> None:
+    """``python train.py game=cartpole learners=16`` (its defaults: fuzzy Q-learning, 300 episodes, compiled):
+    at least 12 of the 16 final controllers reach Gymnasium's 475 over its 100 seeded starts, scored by
+    Gymnasium's own CartPole-v1 (README, "Other environments")."""
+    from conftest import compose
+
+    from fuzzytorch.training import run
+
+    results = run(compose(["game=cartpole", "learners=16", "train.compile=true", "train.progress=false"]), tmp_path)
+    final = results["final_returns"]
+    assert len(final) == 16 and sum(r >= 475 for r in final) >= 12

@@ -4,6 +4,7 @@ Gymnasium's own env (results.json's final_returns, best_returns), with TensorBoa
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ SHORT = ["learners=2", "train.episodes=2", "train.compile=false", "train.progres
 
 def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
     assert to_config(compose(["game=pendulum"])).method.name == "facl"
+    cfg = to_config(compose(["game=cartpole"]))
+    assert (cfg.method.name, cfg.game.name, cfg.train.episodes) == ("fql", "cartpole", 300)
     cfg = to_config(compose(["game=mountain_car_continuous", "method=qlfis_robust", "method.symmetry=none"]))
     assert cfg.method.name == "qlfis_robust" and cfg.game.name == "mountain_car_continuous"
 
@@ -28,9 +31,16 @@ def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
     (["game=gymnasium", "game.id=NoSuchEnv-v9"], "game.id must be a registered Gymnasium id"),
     (["game=gymnasium", "game.id=Acrobot-v1", "method=facl"], "method=facl needs a continuous action"),
     (["game=pendulum", "eval.final_episodes=-1"], "eval.final_episodes must be in"),
+    (["game=cartpole", "method=facl"], "method=facl needs a continuous action; game=cartpole has Discrete(n=2"),
+    (["game=cartpole", "method=qlfis_robust"], "method=qlfis_robust needs a continuous action; game=cartpole"),
+    (["game=cartpole", "method=dai"], "method=dai plays the two-car game only; game=cartpole (a discrete action) "
+                                      "takes one of"),
+    (["game=cartpole", "method=ppo"], "method=ppo plays the two-car game only; game=cartpole"),
+    (["game=case1", "method=fql"], "method=fql needs a discrete action; game=case1 has Box(names=('steer',)"),
+    (["game=gymnasium", "game.id=Pendulum-v1", "method=fql"], "method=fql needs a discrete action; game=gymnasium"),
 ])
 def test_bad_settings_of_the_other_games_fail_at_composition(overrides, message):
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         to_config(compose(overrides))
 
 
@@ -51,3 +61,20 @@ def test_a_run_writes_gymnasiums_returns_of_the_final_and_best_controllers(tmp_p
     k = median_learner(results["final_returns"])
     assert f"| final | {np.median(results['final_returns']):.1f} |" in text and f"median learner ({k}" in text
     assert (tmp_path / "report" / "policy.png").exists() and (tmp_path / "report" / "learning_curve.png").exists()
+
+
+def test_train_py_plays_cartpole_with_fuzzy_q_learning_scored_by_gymnasium(tmp_path):
+    """``game=cartpole`` builds fuzzy Q-learning from the game's spaces (4 inputs × 5 sets: 625 rules, 2 q-values
+    each) and plays it through the engine; Gymnasium's own CartPole-v1 scores the greedy controllers."""
+    from fuzzytorch.training.loop import Trainer
+
+    cfg = to_config(compose(["game=cartpole", *SHORT]))
+    agent = Trainer(cfg).agents["agent"]
+    assert agent.fis.consequents.shape == (2, 625, 2) and agent.fis.input_names == ["x", "x_dot", "theta",
+                                                                                     "theta_dot"]
+    results = run(compose(["game=cartpole", *SHORT]), tmp_path)
+    assert results["status"] == "finished" and results["method"] == "fql"
+    # a reward of 1 a step: every return is a whole number of steps, at most the 15-step limit
+    for returns in (results["final_returns"], results["best_returns"]):
+        assert len(returns) == 2 and all(1 <= r <= 15 and 2 * r == int(2 * r) for r in returns)
+    assert json.loads((tmp_path / "results.json").read_text())["final_returns"] == results["final_returns"]

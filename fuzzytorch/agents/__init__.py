@@ -36,6 +36,7 @@ class Method:
     distance_input: bool = False  # its builder takes distance_range= (the role also sees the distance D)
     observation_inputs: bool = False  # its builder takes inputs= (FuzzyInputs from the game's observation space)
     check: Callable[[Any], object] | None = None  # check(cfg) on the whole configuration; raises ValueError
+    discrete_action: bool = False  # its builder takes observation_space=, action_space= (a Discrete), no max_steer=
 
 
 METHODS: dict[str, Method] = {}
@@ -43,16 +44,20 @@ METHODS: dict[str, Method] = {}
 
 def register_method(name: str, schema: type, builder: Callable[..., Agent] | None,
                     runner: Callable[[Any, Path], dict] | str | None = None, distance_input: bool = False,
-                    observation_inputs: bool = False, check: Callable[[Any], object] | None = None) -> None:
+                    observation_inputs: bool = False, check: Callable[[Any], object] | None = None,
+                    discrete_action: bool = False) -> None:
     """Make ``method=name`` a method: ``builder(cfg, learners=, keys=, max_steer=, episodes=, dtype=, device=,
     stream=)`` builds its learner for one role (``cfg`` an instance of ``schema``); ``runner``, if given, trains
     and evaluates a whole run instead of the trainer (``run(cfg, out_dir)`` hands it the validated config);
     ``distance_input``: the builder also takes ``distance_range=`` (``game.distance_input``: the role's actor and
     critic see the distance ``D`` too); ``observation_inputs``: the builder also takes ``inputs=``
     (:class:`~fuzzytorch.agents.inputs.FuzzyInputs` built from the game's observation space: the method serves any
-    game with a one-dimensional action in ``[-a, a]``, ``max_steer=a``); ``check(cfg)``, if given, refuses at
-    composition (``ValueError``) a whole configuration the method cannot run."""
-    METHODS[name] = Method(schema, builder, runner, distance_input, observation_inputs, check)
+    game with a one-dimensional action in ``[-a, a]``, ``max_steer=a``); ``discrete_action``: the method serves a
+    game with a discrete action space (:class:`~fuzzytorch.games.protocol.Discrete`) and only such a game, its
+    builder taking the role's ``observation_space=`` and ``action_space=`` in place of ``max_steer=``;
+    ``check(cfg)``, if given, refuses at composition (``ValueError``) a whole configuration the method cannot
+    run."""
+    METHODS[name] = Method(schema, builder, runner, distance_input, observation_inputs, check, discrete_action)
 
 
 def make_agent(cfg, **kwargs) -> Agent:
@@ -72,8 +77,7 @@ register_method("qlearning", QLearningConfig, QLearningAgent)
 register_method("dai", DaiConfig, DaiAgent)
 register_method("facl", FACLConfig, FACLAgent, distance_input=True, observation_inputs=True)
 register_method("rgfacl", RGFACLConfig, RGFACLAgent, distance_input=True, observation_inputs=True)
-# fql: a discrete action space; its builder takes the role's observation_space= and action_space= (no max_steer=)
-register_method("fql", FQLConfig, FQLAgent)
+register_method("fql", FQLConfig, FQLAgent, discrete_action=True)
 # SB3 trains outside the engine: its runner is training's, named here (imported only when a run needs it)
 register_method("ppo", PPOConfig, NetworkPolicyAgent, runner=SB3_RUNNER, check=check_sb3_run)
 register_method("sac", SACConfig, NetworkPolicyAgent, runner=SB3_RUNNER, check=check_sb3_run)

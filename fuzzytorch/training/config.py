@@ -217,6 +217,7 @@ class Config:
 
             if not torch.cuda.is_available():
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
+        self.game.check_method(self.method)  # before the method's own check: it may read the two-car game's fields
         check = METHODS[self.method.name].check if self.method.name in METHODS else None
         if check is not None:
             check(self)
@@ -224,8 +225,6 @@ class Config:
         self._check_bounds()
         if isinstance(self.game, GameConfig):
             self._check_starts()
-        else:
-            self.game.check_method(self.method)
         validated = VALIDATED_BUDGETS.get(self.method.name)
         if validated is not None and self.train.schedule_length < validated[0]:
             logging.getLogger("fuzzytorch").warning(

@@ -18,9 +18,42 @@ from fuzzytorch.games import classical_policies
 from fuzzytorch.games.two_cars import TwoCarGame
 
 
+def check_action_space(method: str, game: str, space: Any, two_cars: bool = False) -> None:
+    """Refuses (``ValueError``) a method that cannot serve a game's action space ``space`` (a
+    :class:`~fuzzytorch.games.protocol.Box` or :class:`~fuzzytorch.games.protocol.Discrete`): a method for a
+    discrete action (``fql``) serves a ``Discrete`` space and nothing else; the fuzzy actor-critics (the methods
+    whose inputs come from the observation space) a continuous action; a method whose inputs are fixed to the
+    two-car game's (δ, δ̇) that game only (``two_cars``)."""
+    from fuzzytorch.agents import METHODS
+    from fuzzytorch.games.protocol import Discrete
+
+    entry = METHODS[method]
+    continuous = sorted(k for k, m in METHODS.items() if m.observation_inputs)
+    discrete = sorted(k for k, m in METHODS.items() if m.discrete_action)
+    if not isinstance(space, Discrete):
+        if entry.discrete_action:
+            raise ValueError(f"method={method} needs a discrete action; game={game} has {space}: use one of "
+                             f"{continuous}")
+        if not (two_cars or entry.observation_inputs):
+            raise ValueError(f"method={method} plays the two-car game only; game={game} (a continuous action) takes "
+                             f"one of {continuous}")
+    elif entry.observation_inputs:
+        raise ValueError(f"method={method} needs a continuous action; game={game} has {space}: use one of {discrete}")
+    elif not entry.discrete_action:
+        raise ValueError(f"method={method} plays the two-car game only; game={game} (a discrete action) takes one "
+                         f"of {discrete}")
+
+
 class TwoCarHooks:
     """What the trainer asks of the two-car game's configuration (:class:`~fuzzytorch.training.config.GameConfig`,
     which holds the fields)."""
+
+    def check_method(self, method: Any) -> None:
+        """Every method but those for a discrete action (``fql``) plays the two cars (their steering is continuous)."""
+        from fuzzytorch.games.protocol import Box
+
+        limit = self.build().max_steer("pursuer")
+        check_action_space(method.name, self.name, Box(("steer",), (-limit,), (limit,)), two_cars=True)
 
     def protocol_game(self, cfg: Any, dtype: Any) -> TwoCarGame:
         """The game of the protocol that the trainer plays: the rules, with the evader's training starts."""
@@ -63,21 +96,8 @@ class _ReturnGame:
         return ReturnScoring(game, cfg.learners, cfg.eval.select_starts, strategies, game.max_steps, device)
 
     def check_method(self, method: Any) -> None:
-        """The fuzzy actor-critics serve a game with a one-dimensional continuous action ``[-a, a]`` and nothing
-        else; a method for the two-car game only (its inputs fixed to δ, δ̇) serves no other game."""
-        from fuzzytorch.agents import METHODS, FACLAgent, QLFISAgent
-        from fuzzytorch.games.protocol import Box
-
-        space = self.action_space_probe()
-        entry = METHODS[method.name]
-        able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
-        actor_critic = isinstance(entry.builder, type) and issubclass(entry.builder, (QLFISAgent, FACLAgent))
-        if isinstance(space, Box) and not entry.observation_inputs:
-            raise ValueError(f"method={method.name} plays the two-car game only; game={self.name} (a continuous "
-                             f"action) takes one of {able}")
-        if not isinstance(space, Box) and actor_critic:
-            raise ValueError(f"method={method.name} needs a continuous action; game={self.name} has {space}: use a "
-                             "discrete method")
+        """Whether ``method`` serves this game's action space (:func:`check_action_space`)."""
+        check_action_space(method.name, self.name, self.action_space_probe())
 
     def action_space_probe(self) -> Any:
         game = self.protocol_game(None, None)

@@ -48,23 +48,27 @@ def build_agent(cfg: Config, role: str, game, keys: Tensor, dtype: torch.dtype, 
                 ) -> Agent:
     """The agent that plays ``role`` of ``game`` (a game of the protocol): the method's learner if the role learns,
     else the game's strategy for it (``cfg.game.strategies``).  A fuzzy method's inputs come from the role's
-    observation space (:func:`~fuzzytorch.agents.qlfis.configured_inputs`), its action bound from the action space."""
+    observation space (:func:`~fuzzytorch.agents.qlfis.configured_inputs`), its action bound from the action space;
+    a method for a discrete action (``fql``) takes the role's observation and action spaces themselves."""
     strategies = cfg.game.strategies(game) if strategies is None else strategies
     if cfg.method.name == "classical" or role not in cfg.game.learning_roles:
         if role not in strategies:
             raise ValueError(f"the role {role!r} of game={cfg.game.name} has no strategy to play it: it must learn")
         return ClassicalAgent(strategies[role], cfg.learners)
-    bound = action_bound(game.action_space(role), role)
     schedule = cfg.train.schedule_length  # "Max. Episodes" of eqs. (38)-(39)
-    extra = {}
-    if METHODS[cfg.method.name].observation_inputs:
+    method = METHODS[cfg.method.name]
+    if method.discrete_action:  # its sets and actions from the role's spaces
+        extra = {"observation_space": game.observation_space(role), "action_space": game.action_space(role)}
+    else:
+        extra = {"max_steer": action_bound(game.action_space(role), role)}
+    if method.observation_inputs:
         space = game.observation_space(role)
         names = game.agent_inputs(role) if hasattr(game, "agent_inputs") else space.names
         mirrored = game.mirrored(role) if hasattr(game, "mirrored") else None
         extra["inputs"] = configured_inputs(cfg.method, space, names, mirrored)
     stream = rng.role_stream(role, roles=tuple(game.roles))
-    return make_agent(cfg.method, learners=cfg.learners, keys=keys, max_steer=bound,
-                      episodes=schedule, dtype=dtype, device=cfg.device, stream=stream, **extra)
+    return make_agent(cfg.method, learners=cfg.learners, keys=keys, episodes=schedule, dtype=dtype,
+                      device=cfg.device, stream=stream, **extra)
 
 
 def action_bound(space, role: str) -> float:
