@@ -18,17 +18,22 @@ from fuzzytorch.training.loop import Trainer
 log = logging.getLogger("fuzzytorch")
 
 
-def _window(trainer: Trainer, episode: int, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Captured (0/1) and capture times of the last ``size`` episodes up to ``episode``, over the learners still
-    training."""
+def _window(trainer: Trainer, episode: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Captured (0/1), capture times and returns of the last ``size`` episodes up to ``episode``, over the learners
+    still training."""
     alive = ~trainer.frozen.cpu().numpy()
     stats = [trainer.episode_stats(i) for i in range(max(1, episode - size + 1), episode + 1)]
-    return (np.concatenate([s["captured"][alive] for s in stats]),
-            np.concatenate([s["capture_time"][alive] for s in stats]))
+    return tuple(np.concatenate([s[key][alive] for s in stats]) for key in ("captured", "capture_time", "return"))
+
+
+def _scored_by_return(trainer: Trainer) -> bool:
+    """A game without capture times (Gymnasium's and the like): its progress is the episodic return."""
+    return not hasattr(trainer.game, "time_step")
 
 
 class ProgressBar:
-    """A tqdm bar (stderr is a terminal): capture rate and mean capture time over the last 50 episodes.  It appears
+    """A tqdm bar (stderr is a terminal): capture rate and mean capture time over the last 50 episodes (on a game
+    without capture times, the mean episodic return).  It appears
     at the first episode end, after the compile: its line is never shared with the compile's log line, and its rate
     (so its time left) leaves the compile out."""
 
@@ -42,10 +47,13 @@ class ProgressBar:
             cfg = self.cfg
             self.bar = tqdm(total=cfg.train.episodes, initial=episode - 1, unit="episode",
                             desc=f"{cfg.game.name} {cfg.method.name} ×{cfg.learners}")
-        captured, times = _window(trainer, episode, 50)
-        self.bar.set_postfix(capture_rate=f"{np.nanmean(captured):.2f}",
-                             capture_time=f"{np.nanmean(times):.1f}s" if np.isfinite(times).any() else "-",
-                             refresh=False)
+        captured, times, returns = _window(trainer, episode, 50)
+        if _scored_by_return(trainer):
+            self.bar.set_postfix(episodic_return=f"{np.nanmean(returns):.1f}", refresh=False)
+        else:
+            self.bar.set_postfix(capture_rate=f"{np.nanmean(captured):.2f}",
+                                 capture_time=f"{np.nanmean(times):.1f}s" if np.isfinite(times).any() else "-",
+                                 refresh=False)
         self.bar.update(1)
 
     def close(self) -> None:
@@ -55,7 +63,8 @@ class ProgressBar:
 
 class ProgressLog:
     """Stderr not a terminal (nohup, a log file, SLURM, CI): instead of the bar, a log line every ``every``
-    episodes with the capture rate and median capture time over those episodes, steps per second of learning and
+    episodes with the capture rate and median capture time over those episodes (on a game without capture times,
+    the median episodic return), steps per second of learning and
     the time left."""
 
     def __init__(self, trainer: Trainer, every: int) -> None:
@@ -68,15 +77,20 @@ class ProgressLog:
     def __call__(self, trainer: Trainer, episode: int) -> None:
         if episode % self.every and episode != self.target:
             return
-        captured, times = _window(trainer, episode, self.every)
+        captured, times, returns = _window(trainer, episode, self.every)
         times = times[np.isfinite(times)]
-        median = f"{np.median(times):.1f} s" if times.size else "-"
+        if _scored_by_return(trainer):
+            returns = returns[np.isfinite(returns)]
+            seen = f"median return {np.median(returns):.1f}" if returns.size else "median return -"
+        else:
+            median = f"{np.median(times):.1f} s" if times.size else "-"
+            seen = (f"capture rate {float(np.nanmean(captured)) if captured.size else 0.0:.2f}, median capture time "
+                    f"{median}")
         sps = trainer.total_steps() / trainer.learning_time if trainer.learning_time > 0 else 0.0
         elapsed = time.perf_counter() - self.started - (trainer.compile_time - self.compiled)
         left = elapsed / max(episode - self.first, 1) * max(self.target - episode, 0)
-        log.info("episode %d/%d: capture rate %.2f, median capture time %s (last %d episodes, all learners); "
-                 "%.0f steps/s; %s left", episode, trainer.E, float(np.nanmean(captured)) if captured.size else 0.0,
-                 median, min(self.every, episode), sps, _duration(left))
+        log.info("episode %d/%d: %s (last %d episodes, all learners); %.0f steps/s; %s left", episode, trainer.E,
+                 seen, min(self.every, episode), sps, _duration(left))
 
     def close(self) -> None:
         pass
