@@ -213,3 +213,19 @@ def test_checker_catches_a_broken_game() -> None:
 
     with pytest.raises(AssertionError, match="alone"):
         check_game(SharedStart(), compile=False)
+
+
+def test_pendulums_mirror_flips_sin_theta_and_theta_dot() -> None:
+    """Pendulum-v1 is symmetric under θ → −θ (``mirrored``: sin θ and θ̇ flip, cos θ stays) with the torque
+    negated: the mirrored game steps to the mirrored state with the same reward, so ``method.symmetry=actor`` may
+    make the actor odd."""
+    game = Pendulum()
+    state = game.reset(rng.learner_keys(0, 64), torch.zeros(64, dtype=torch.int64))
+    mirror = game.initial_state(-game.physical(state))
+    torque = torch.linspace(-2.5, 2.5, 64, dtype=torch.float64)
+    ahead, mirrored = game.step(state, {"agent": torque}), game.step(mirror, {"agent": -torque})
+    flip = torch.tensor([-1.0 if m else 1.0 for m in game.mirrored()], dtype=torch.float64)
+    assert game.mirrored() == (False, True, True)
+    torch.testing.assert_close(game.observe(mirrored.state)["agent"], game.observe(ahead.state)["agent"] * flip,
+                               rtol=RTOL, atol=ATOL)
+    torch.testing.assert_close(mirrored.reward["agent"], ahead.reward["agent"], rtol=RTOL, atol=ATOL)

@@ -18,9 +18,20 @@ SHORT = ["learners=2", "train.episodes=2", "train.compile=false", "train.progres
 
 
 def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
-    assert to_config(compose(["game=pendulum"])).method.name == "facl"
-    cfg = to_config(compose(["game=cartpole"]))
-    assert (cfg.method.name, cfg.game.name, cfg.train.episodes) == ("fql", "cartpole", 300)
+    """Each game's yaml names its default method; conf/tuning/<game>_<method>.yaml holds the settings and budget the
+    game gives that method, and only that method (a method without one keeps its own defaults)."""
+    def chosen(overrides: list[str]) -> tuple:
+        cfg = to_config(compose(overrides))
+        m = cfg.method
+        return m.name, m.n_mfs, getattr(m, "exploration_std", None), m.gamma, getattr(m, "symmetry", None), \
+            cfg.train.episodes
+
+    assert chosen(["game=pendulum"]) == ("qlfis_robust", 5, 0.5, 0.98, "actor", 500)
+    assert chosen(["game=mountain_car_continuous"]) == ("qlfis_robust", 5, 0.5, 0.99, "none", 200)
+    assert chosen(["game=cartpole"]) == ("fql", 5, None, 0.99, None, 300)
+    assert chosen(["game=pendulum", "method=facl"]) == ("facl", 3, 0.5, 0.98, None, 1000)
+    assert chosen(["game=pendulum", "method=rgfacl", "method.gamma=0.9"]) == ("rgfacl", 3, 0.08, 0.9, None, 1000)
+    assert chosen(["game=mountain_car_continuous", "method.n_mfs=4"])[:2] == ("qlfis_robust", 4)
     cfg = to_config(compose(["game=mountain_car_continuous", "method=qlfis_robust", "method.symmetry=none"]))
     assert cfg.method.name == "qlfis_robust" and cfg.game.name == "mountain_car_continuous"
 
@@ -44,7 +55,8 @@ def test_bad_settings_of_the_other_games_fail_at_composition(overrides, message)
         to_config(compose(overrides))
 
 
-@pytest.mark.parametrize("game", [["game=pendulum", "method=rgfacl"], ["game=gymnasium", "game.id=Pendulum-v1"]])
+@pytest.mark.parametrize("game", [["game=pendulum"], ["game=pendulum", "method=rgfacl"],
+                                  ["game=gymnasium", "game.id=Pendulum-v1"]])
 def test_a_run_writes_gymnasiums_returns_of_the_final_and_best_controllers(tmp_path, game):
     results = run(compose([*game, *SHORT]), tmp_path)
     assert results["status"] == "finished" and results["steps"] == 2 * 2 * 15

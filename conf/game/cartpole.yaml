@@ -3,7 +3,8 @@
 # pushing it left or right (two discrete actions); observations (x, x_dot, theta, theta_dot), a reward of 1 a step,
 # terminated when the pole falls past 12 degrees or the cart leaves the track, 500 steps.  Scored by Gymnasium
 # itself: results.json's final_returns (100 episodes, reset(seed=10_000 + i)); Gymnasium's threshold is 475.
-# Its default method, fuzzy Q-learning (5 sets per input, 625 rules), at the budget it was measured at.
+# Its default method, fuzzy Q-learning (5 sets per input, 625 rules; its defaults were chosen on this game); its
+# budget is in conf/tuning/cartpole_fql.yaml.
 defaults:
   - /game/base_cartpole@game
   - override /method: fql
@@ -11,5 +12,3 @@ defaults:
 
 game:
   name: cartpole
-train:
-  episodes: 300

@@ -199,6 +199,12 @@ class Pendulum(_ClassicControl):
         self._check_role(role)
         return Box(("torque",), (-self.max_torque,), (self.max_torque,))
 
+    def mirrored(self, role: str = ROLE) -> tuple[bool, ...]:
+        """Which observations the mirror symmetry ``θ → −θ`` flips: ``sin θ`` and ``θ̇`` (``cos θ`` stays); the
+        torque flips too (``method.symmetry=actor`` makes the actor odd under it)."""
+        self._check_role(role)
+        return (False, True, True)
+
     def initial_state(self, physical: Tensor, steps: Tensor | int = 0) -> PendulumState:
         """Games at the physical state ``(*B, 2)`` ``[θ, θ̇]`` (Gymnasium's ``env.unwrapped.state``), ``steps``
         steps into their episode."""

@@ -66,26 +66,6 @@ def explain(error: BaseException, config_dir: Path) -> str:
     return text.strip().splitlines()[0] if text.strip() else type(error).__name__
 
 
-def unserved_game(overrides: list[str], error: BaseException) -> str | None:
-    """The refusal of a method that cannot serve the game at all, where composing the game's yaml failed on it (e.g.
-    ``game=pendulum method=fql``: the yaml tunes settings of the actor-critics that fuzzy Q-learning has not, and
-    fuzzy Q-learning needs a discrete action); None where the failure is another one."""
-    from types import SimpleNamespace
-
-    from fuzzytorch.agents import METHODS
-    from fuzzytorch.training.game_configs import GAMES
-
-    chosen = dict(o.split("=", 1) for o in overrides if o.startswith(("game=", "method=")))
-    game, method = chosen.get("game"), chosen.get("method")
-    if game not in GAMES or method not in METHODS or f"In 'game/{game}'" not in str(error):
-        return None
-    try:
-        GAMES[game](name=game).check_method(SimpleNamespace(name=method))
-    except ValueError as refusal:
-        return f"invalid configuration: {refusal}"
-    return None
-
-
 def _jobs(overrides: list[str], multirun: bool) -> list[list[str]]:
     """The override lists to check: the command line's, or for a sweep each value of each swept key (the others at
     their first value)."""
@@ -138,7 +118,7 @@ def check_command_line(argv: list[str], config_dir: Path) -> tuple[str | None, s
                     quiet.disabled = False
             resume = cfg.resume
         except (HydraException, OmegaConfBaseException) as error:
-            return unserved_game(job, error) or explain(error, config_dir), None
+            return explain(error, config_dir), None
         except ValueError as error:
             return f"invalid configuration: {error}", None
         if not multirun:

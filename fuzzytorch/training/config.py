@@ -225,8 +225,8 @@ class Config:
         self._check_bounds()
         if isinstance(self.game, GameConfig):
             self._check_starts()
-        validated = VALIDATED_BUDGETS.get(self.method.name)
-        if validated is not None and self.train.schedule_length < validated[0]:
+        validated = VALIDATED_BUDGETS.get(self.method.name) if isinstance(self.game, GameConfig) else None
+        if validated is not None and self.train.schedule_length < validated[0]:  # validated on the two-car game
             logging.getLogger("fuzzytorch").warning(
                 "method=%s was validated at train.episodes=%d (%s), not at %d: %s", self.method.name, validated[0],
                 validated[1], self.train.schedule_length, validated[2])
