@@ -26,7 +26,7 @@ def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
         return m.name, m.n_mfs, getattr(m, "exploration_std", None), m.gamma, getattr(m, "symmetry", None), \
             cfg.train.episodes
 
-    assert chosen(["game=pendulum"]) == ("qlfis_robust", 5, 0.5, 0.98, "actor", 500)
+    assert chosen(["game=pendulum"]) == ("qlfis_robust", 7, 1.0, 0.99, "actor", 1000)
     assert chosen(["game=mountain_car_continuous"]) == ("qlfis_robust", 5, 0.5, 0.99, "none", 200)
     assert chosen(["game=cartpole"]) == ("fql", 5, None, 0.99, None, 300)
     assert chosen(["game=pendulum", "method=facl"]) == ("facl", 3, 0.5, 0.98, None, 1000)
@@ -90,3 +90,7 @@ def test_train_py_plays_cartpole_with_fuzzy_q_learning_scored_by_gymnasium(tmp_p
     for returns in (results["final_returns"], results["best_returns"]):
         assert len(returns) == 2 and all(1 <= r <= 15 and 2 * r == int(2 * r) for r in returns)
     assert json.loads((tmp_path / "results.json").read_text())["final_returns"] == results["final_returns"]
+    from fuzzytorch.report.returns import returns_report
+
+    text = returns_report(tmp_path, tmp_path / "report", threshold=475.0).read_text()
+    assert "| final |" in text and "0 of 2" in text and (tmp_path / "report" / "policy.png").exists()

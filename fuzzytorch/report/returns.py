@@ -76,7 +76,7 @@ def returns_report(run_dir: str | Path, out_dir: str | Path, threshold: float | 
     if actor is not None and hasattr(actor, "decision_table"):
         lines += [f"The learned rules of the median learner ({k}, final return {results['final_returns'][k]:.1f}):",
                   "", actor.decision_table(k).to_markdown(), ""]
-        lines += _policy_plot(trainer, role, k, out / "policy.png")
+    lines += _policy_plot(trainer, role, k, out / "policy.png")  # any agent: a discrete one's action index
     path = out / "returns.md"
     path.write_text("\n".join(lines) + "\n")
     return path
