@@ -94,3 +94,21 @@ def test_train_py_plays_cartpole_with_fuzzy_q_learning_scored_by_gymnasium(tmp_p
 
     text = returns_report(tmp_path, tmp_path / "report", threshold=475.0).read_text()
     assert "| final |" in text and "0 of 2" in text and (tmp_path / "report" / "policy.png").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.learning
+@pytest.mark.parametrize(("game", "threshold", "passing"), [("pendulum", -200.0, None),
+                                                            ("mountain_car_continuous", 90.0, 12)])
+def test_train_py_meets_the_targets_on_the_continuous_games(tmp_path, game, threshold, passing):
+    """``python train.py game=<game> learners=16`` (each game's default method and budget, compiled), scored by
+    Gymnasium's own env: Pendulum-v1's median final return at least -200 (``passing`` None; measured: -152.6,
+    every learner above -195), MountainCarContinuous-v0's final controllers at least 12 of 16 at 90 (measured: 16
+    of 16, 94.0-94.7)."""
+    results = run(compose([f"game={game}", "learners=16", "train.compile=true", "train.progress=false"]), tmp_path)
+    final = results["final_returns"]
+    assert len(final) == 16
+    if passing is None:
+        assert np.median(final) >= threshold
+    else:
+        assert sum(r >= threshold for r in final) >= passing
