@@ -36,24 +36,25 @@ def make_ticks(game, ticks: int):
     return run
 
 
-def rate(fn, args, env_steps_per_call: int, min_seconds: float) -> float:
-    """Env-steps per second: the best of five windows of at least ``min_seconds / 5`` each."""
+def rate(fn, args, env_steps_per_call: int, min_seconds: float, clock=time.perf_counter) -> float:
+    """Env-steps per second: the best of five windows of at least ``min_seconds / 5`` each of ``clock`` (wall time;
+    ``time.process_time``: the process's CPU time, which another job on a shared machine barely changes)."""
     args = fn(*args)
     calls = 1
     while True:
-        start = time.perf_counter()
+        start = clock()
         for _ in range(calls):
             args = fn(*args)
-        elapsed = time.perf_counter() - start
+        elapsed = clock() - start
         if elapsed > min_seconds / 5:
             break
         calls *= 2
     best = elapsed
     for _ in range(4):
-        start = time.perf_counter()
+        start = clock()
         for _ in range(calls):
             args = fn(*args)
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return env_steps_per_call * calls / best
 
 

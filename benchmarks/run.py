@@ -17,6 +17,8 @@ Sections (``--only``):
 - ``comparison``: the paper's comparison, measured: classical, Q(λ)-only, Dai et al. and QLFIS × cases 1 and 2,
   plus case 3 for each learning method, 32 learners × 1000 episodes each, as ``python train.py`` processes, two at
   a time on two cores (``--jobs``), from an empty compile cache; total wall time.
+- ``classic``: Gymnasium's classic control in torch: training on ``game=pendulum`` (its default method) against
+  ``qlfis_robust`` on the two-car game, at 1024 learners, and a random policy's env-steps/s at 4096 envs.
 - ``scaling``: µs per learner-step against learners, rules (3, 5, 7 sets per input) and episode length; the plot
   is saved as ``benchmarks/scaling.png``.
 
@@ -299,8 +301,42 @@ def plot(by_learners: list, by_rules: list, by_length: list, rules_l: int, lengt
     plt.close(fig)
 
 
+# ---------------------------------------------------------------------------------------------- classic control
+def section_classic(args: argparse.Namespace, cache: dict) -> None:
+    """Gymnasium's classic control in torch: training on ``game=pendulum`` (its default method) beside
+    ``qlfis_robust`` on the two-car game, both at 1024 learners, one thread, one right after the other; and a random
+    policy's env-steps/s at 4096 envs, compiled (CPU time)."""
+    from bench_classic import make_ticks
+    from bench_classic import rate as env_rate
+
+    from fuzzytorch import rng
+    from fuzzytorch.games.classic import GAMES
+
+    learners = 1024
+    print(f"\n## Classic control (compiled, 1 thread, CPU time; L={learners} learners)")
+    pendulum = compose(["game=pendulum"]).method.name
+    two_cars = training_rate("qlfis_robust", learners, args.seconds, threads=1)
+    print(fmt_rate(two_cars), " (two-car game, case 1)", flush=True)
+    game_rate = training_rate(pendulum, learners, args.seconds, threads=1, overrides=("game=pendulum",))
+    print(fmt_rate(game_rate), " (game=pendulum, its default method)", flush=True)
+    print(f"  pendulum / two-car: {game_rate.steps_per_s / two_cars.steps_per_s:.2f}x learner-steps/s", flush=True)
+    torch.set_num_threads(1)
+    envs, unroll = 4096, 4
+    for name in ("cartpole", "pendulum", "mountain_car_continuous"):
+        game = GAMES[name]()
+        keys, zeros = rng.learner_keys(0, envs), torch.zeros(envs, dtype=torch.int64)
+        inputs = (game.reset(keys, zeros), keys, zeros, zeros)
+        start = time.perf_counter()
+        ticks = torch.compile(make_ticks(game, unroll), fullgraph=True)
+        ticks(*inputs)
+        compile_s = time.perf_counter() - start
+        speed = env_rate(ticks, inputs, envs * unroll, args.seconds, clock=time.process_time)
+        print(f"  random policy {name:<24} envs={envs} {speed:10.3e} env-steps/s (first call (compile) "
+              f"{compile_s:.0f} s)", flush=True)
+
+
 SECTIONS = {"ticks": section_ticks, "compile": section_compile, "single": section_single,
-            "comparison": section_comparison, "scaling": section_scaling}
+            "comparison": section_comparison, "scaling": section_scaling, "classic": section_classic}
 
 
 def main() -> None:
