@@ -219,6 +219,7 @@ class Config:
 
             if not torch.cuda.is_available():
                 raise ValueError(f"device={self.device} but CUDA is not available here; use device=cpu")
+        self.game.check_method(self.method)  # before the method's own check: it may read the two-car game's fields
         check = METHODS[self.method.name].check if self.method.name in METHODS else None
         if check is not None:
             check(self)
@@ -226,10 +227,8 @@ class Config:
         self._check_bounds()
         if isinstance(self.game, GameConfig):
             self._check_starts()
-        else:
-            self.game.check_method(self.method)
-        validated = VALIDATED_BUDGETS.get(self.method.name)
-        if validated is not None and self.train.schedule_length < validated[0]:
+        validated = VALIDATED_BUDGETS.get(self.method.name) if isinstance(self.game, GameConfig) else None
+        if validated is not None and self.train.schedule_length < validated[0]:  # validated on the two-car game
             logging.getLogger("fuzzytorch").warning(
                 "method=%s was validated at train.episodes=%d (%s), not at %d: %s", self.method.name, validated[0],
                 validated[1], self.train.schedule_length, validated[2])
