@@ -39,12 +39,16 @@ SECOND_UNIFORM_OFFSET = 1000  # normal(): Box–Muller's second uniform comes fr
 def role_stream(role: str, kind: int = EXPLORATION, roles: tuple[str, ...] | None = None) -> int:
     """The stream of draws of ``kind`` (a pursuer's id above) made for ``role``: "pursuer" or "evader" of the
     two-car game, or the role of index ``i`` in a game's ``roles`` (``kind + i × EVADER_OFFSET``: the first role
-    draws what a pursuer would)."""
-    if role in ("pursuer", "evader"):
+    draws what a pursuer would; a game's own role named "evader" is its index's, not the two-car one's).  From the
+    tenth role on, each block of ten skips one block of
+    :data:`SECOND_UNIFORM_OFFSET` (``+ 1000 × (i // 10)``), so no role's stream is another's Box–Muller second
+    uniform (role 10 would otherwise draw role 0's)."""
+    if role in ("pursuer", "evader") and (roles is None or set(roles) <= {"pursuer", "evader"}):
         return kind + (EVADER_OFFSET if role == "evader" else 0)
     if roles is None or role not in roles:
         raise ValueError(f"role must be 'pursuer', 'evader' or one of the game's roles {roles}, got {role!r}")
-    return kind + EVADER_OFFSET * roles.index(role)
+    i = roles.index(role)
+    return kind + EVADER_OFFSET * i + SECOND_UNIFORM_OFFSET * (i // (SECOND_UNIFORM_OFFSET // EVADER_OFFSET))
 
 
 def stream_for(exploration: int, kind: int) -> int:

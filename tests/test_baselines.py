@@ -416,3 +416,19 @@ def test_bad_values_fail_naming_the_key(method, override, message):
     with pytest.raises(ValueError) as info:
         to_config(compose([method, override]))
     assert message in str(info.value)
+
+
+def test_a_run_checkpointed_with_dense_traces_resumes(small_overrides):
+    """A Q(λ) checkpoint written before the sparse traces (a dense trace, no cells, in the agent's state and in the
+    learners' last finite states) resumes and finishes: the trainer reads both as the agent does."""
+    base = ["method=qlearning", "learners=2", "train.compile=false", "eval.every=0", *small_overrides]
+    first = Trainer(to_config(compose([*base, "train.episodes=1", "method.trace_entries=525"])))
+    first.train()
+    state = first.state_dict()
+    for part in (state["agents"]["pursuer"], state["last_good"]["pursuer"]):
+        part.pop("eligibility_index")
+    resumed = Trainer(to_config(compose([*base, "train.episodes=3"])))
+    resumed.load_state_dict(state)
+    assert resumed.last_good["pursuer"]["eligibility"].shape == (2, 19)
+    resumed.train()
+    assert resumed.status() == "finished" and (resumed.lengths > 0).all()

@@ -33,6 +33,9 @@ CONF = ROOT / "conf"
     (["game=pendulum", "method=fql"], "invalid configuration: method=fql needs a discrete action; game=pendulum has "
                                       "Box(names=('torque',)"),
     (["-m", "seed=0,1", "method=qlfis,qlfsi"], "method=qlfsi: no such method"),  # every job of a sweep
+    # a key a config file sets that the method lacks: the key and the file
+    (["method=classical", "tuning=pendulum_facl"], "method.exploration_std: Key 'exploration_std' not in "
+                                                   "'ClassicalConfig' (set by conf/tuning/pendulum_facl.yaml)"),
 ])
 def test_a_bad_command_line_is_one_line_naming_the_parameter(argv, message, tmp_path):
     error, _ = check_command_line(argv, CONF)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 from torch.func import functional_call
+from torch.utils._pytree import tree_flatten
 
 from fuzzytorch import rng
 from fuzzytorch.agents import (
@@ -420,3 +421,34 @@ def test_an_engine_runs_any_tick_of_the_protocol():
     result = engine.run(trainer.tick_state(), trainer.running)
     assert result.state.steps.tolist() == [8, 8] or bool(result.ended.any())
     assert math.isfinite(float(result.state.episode_return.sum()))
+
+
+@pytest.mark.parametrize(("overrides", "state_key"), [
+    (["method=qlearning"], "alpha"),  # α = i^-0.7: a pow
+    (["method=facl", "method.lr_decay=0.99", "method.exploration_std_decay=0.99"], "critic_lr"),  # start × f^(i−1)
+    (["game=multi_pursuer", "game.pursuers=3"], None),  # ring starts: cos and sin of a drawn angle
+])
+def test_episode_starts_and_resets_between_chunks_do_not_depend_on_the_batch(overrides, state_key):
+    """What the trainer computes eagerly between chunks runs on the padded lanes too: learners 0 and 16 of a batch
+    of 17 get their single runs' schedules and starts bit for bit at every episode (eager kernels round a short
+    tensor's ``pow`` or ``cos``, or a longer one's tail, apart from its vector body: learner 0 of 17 and the single
+    run differed in the last bit from episode 26 or 85 on)."""
+    from conftest import compose
+
+    from fuzzytorch.training import to_config
+
+    batch = Trainer(to_config(compose([*overrides, "learners=17", "seed=0"])))
+    singles = {k: Trainer(to_config(compose([*overrides, "learners=1", f"seed={k}"]))) for k in (0, 16)}
+    assert batch.lanes == 32 and all(single.lanes == 16 for single in singles.values())
+    trainers = [batch, *singles.values()]
+    for episode in range(1, 300, 3):
+        for trainer in trainers:
+            trainer.episode.fill_(episode)
+            trainer._restart(torch.ones(trainer.L, dtype=torch.bool))
+        for k, single in singles.items():
+            for role in batch.learning:
+                if state_key is not None:
+                    assert batch.agents[role].state()[state_key][k].item() == \
+                        single.agents[role].state()[state_key][0].item(), (episode, role)
+            for a, b in zip(tree_flatten(batch.state)[0], tree_flatten(single.state)[0], strict=True):
+                assert torch.equal(a[k], b[0]), episode

@@ -153,6 +153,10 @@ def test_the_config_composes_and_refuses_bad_settings():
         to_config(compose(["game=multi_pursuer", "game.pursuers=4", "game.start=matlab"]))
     with pytest.raises(ValueError, match=r"game=multi_pursuer takes method=classical or one of"):
         cfg.game.check_method(DaiConfig())
+    with pytest.raises(ValueError, match=r"method.symmetry=actor needs a game with a mirror symmetry"):
+        to_config(compose(["game=multi_pursuer", "method=qlfis_robust"]))
+    classical = to_config(compose(["game=multi_pursuer", "method=classical"]))  # FACL's tuning stays FACL's
+    assert classical.method.name == "classical" and classical.train.episodes == 500
 
 
 def test_the_results_have_the_capture_rates():

@@ -86,3 +86,17 @@ def test_stream_ids_are_the_old_offsets_and_never_collide():
     assert len(set(used)) == len(used)
     with pytest.raises(ValueError, match="role must be"):
         rng.role_stream("referee")
+
+
+def test_the_streams_of_a_game_of_many_roles_never_collide():
+    """32 pursuers and an evader (game=multi_pursuer's largest): every role's streams of every kind, their
+    Box–Muller second uniforms and the streams of no role are all distinct; the first ten roles keep the old ids."""
+    roles = (*(f"pursuer_{i}" for i in range(32)), "evader")
+    kinds = (rng.EXPLORATION, rng.EPSILON_GREEDY, rng.RANDOM_ACTION, rng.CRITIC_INIT)
+    used = [rng.EVADER_START, rng.GAME_START, rng.KMEANS_INIT]
+    used += [rng.role_stream(role, kind, roles) for role, kind in itertools.product(roles, kinds)]
+    used += [s + rng.SECOND_UNIFORM_OFFSET for s in used]
+    assert len(set(used)) == len(used)
+    assert [rng.role_stream(role, rng.EXPLORATION, roles) for role in roles[:10]] == [1 + 100 * i for i in range(10)]
+    assert all(rng.stream_for(rng.role_stream(r, rng.EXPLORATION, roles), k) == rng.role_stream(r, k, roles)
+               for r, k in itertools.product(roles, kinds))

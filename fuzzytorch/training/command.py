@@ -63,6 +63,12 @@ def explain(error: BaseException, config_dir: Path) -> str:
             kind = converted.group(2).capitalize()
             return f"{key} must be {_TYPES.get(kind, kind)}, got {converted.group(1)!r}"
         return f"{key}: {message}"
+    found = re.search(r"full_key: (\S+)", text)  # a key a config file sets that its schema lacks
+    if found:
+        lines = text.strip().splitlines()
+        where = re.match(r"In '([^']+)'", text)
+        return f"{found.group(1)}: {lines[1].strip() if len(lines) > 1 else lines[0]}" + (
+            f" (set by conf/{where.group(1)}.yaml)" if where else "")
     return text.strip().splitlines()[0] if text.strip() else type(error).__name__
 
 

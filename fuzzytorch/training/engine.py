@@ -308,6 +308,25 @@ class Engine:
                            leaf.clone(memory_format=torch.contiguous_format) for leaf in leaves)], 0
 
 
+def on_lanes(lanes: int, learners: int, function: Callable[..., object], *args: object) -> object:
+    """``function(*args)`` computed on ``lanes`` learner lanes, its ``(learners, …)`` results cut back.
+
+    Every tensor of ``args`` whose first dim is ``learners`` gets ``lanes − learners`` copies of learner 0 appended
+    (as the compiled chunks do); every tensor of the result with ``lanes`` rows is cut to the first ``learners``.
+    What the trainer computes eagerly between chunks (a game's reset, an agent's episode start: a schedule's
+    ``pow``, a start's ``cos``) then runs through the same vector code for any batch: torch's eager CPU kernels
+    take a scalar path for a one-element tensor and for the tail of a longer one, whose last bit may differ.
+    """
+    if lanes == learners:
+        return function(*args)
+    leaves, spec = tree_flatten(args)
+    padded = [torch.cat([x, x[:1].expand(lanes - learners, *x.shape[1:])])
+              if isinstance(x, Tensor) and x.dim() > 0 and x.shape[0] == learners else x for x in leaves]
+    out, out_spec = tree_flatten(function(*tree_unflatten(padded, spec)))
+    return tree_unflatten([x[:learners] if isinstance(x, Tensor) and x.dim() > 0 and x.shape[0] == lanes else x
+                           for x in out], out_spec)
+
+
 def _standard_strides(shape: torch.Size) -> tuple[int, ...]:
     strides, step = [], 1
     for size in reversed(shape):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -24,7 +25,7 @@ from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
 from fuzzytorch.games.protocol import Box, select
 from fuzzytorch.training.config import Config
-from fuzzytorch.training.engine import Engine, write_into
+from fuzzytorch.training.engine import Engine, on_lanes, padded_lanes, write_into
 from fuzzytorch.training.scoring import default_select_positions, selection_scores, training_starts
 from fuzzytorch.training.tick import Tick, TickState
 from fuzzytorch.training.trainer_state import Divergence, load_trainer_state, trainer_state_dict
@@ -124,7 +125,9 @@ class Trainer:
         self.steps = torch.zeros(L, dtype=torch.int64, device=self.device)
         self.frozen = torch.zeros(L, dtype=torch.bool, device=self.device)  # diverged
         self.paused = torch.zeros(L, dtype=torch.bool, device=self.device)  # stopped at an episode end
-        self.state = self.game.reset(self.keys, self.episode)
+        # what runs eagerly between chunks runs on the compiled code's padded lanes too (training/engine.on_lanes)
+        self.lanes = padded_lanes(L) if getattr(self.game, "pure", True) else L
+        self.state = self._on_lanes(self.game.reset, self.keys, self.episode)
         self.episode_return = torch.zeros(L, dtype=self.dtype, device=self.device)
         self.episode_td = torch.zeros(L, dtype=self.dtype, device=self.device)
 
@@ -173,6 +176,8 @@ class Trainer:
             return Engine(self.tick_function, self.L, 1, compile=False)
         engine = Engine(self.tick_function, self.L, self.cfg.train.chunk, self.cfg.train.compile,
                         lanes_tick=self._tick_for, share=self._tick_key())
+        if not self.learning:  # nothing learns (the classical strategies): no tick is played
+            return engine
         if engine.compiled:
             log.info("engine: compiled, %d learners on %d lanes (train.compile=false plays the same ticks eagerly, "
                      "to float rounding)", self.L, engine.lanes)
@@ -362,7 +367,7 @@ class Trainer:
 
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask``."""
-        self.state = select(mask, self.game.reset(self.keys, self.episode), self.state)
+        self.state = select(mask, self._on_lanes(self.game.reset, self.keys, self.episode), self.state)
         for role in self.learning:
             self._begin_episodes(role, mask)
             for name, value in self.agents[role].state().items():
@@ -371,7 +376,12 @@ class Trainer:
     def _begin_episodes(self, role: str, mask: Tensor) -> None:
         agent = self.agents[role]
         with torch.no_grad():
-            agent.load_state(agent.begin_episode(agent.state(), mask, self.episode))
+            agent.load_state(self._on_lanes(agent.begin_episode, agent.state(), mask, self.episode))
+
+    def _on_lanes(self, function: Callable[..., object], *args: object) -> object:
+        """``function(*args)`` on :attr:`lanes` learner lanes (:func:`~fuzzytorch.training.engine.on_lanes`), so
+        that learner ``k``'s numbers do not depend on the batch."""
+        return on_lanes(self.lanes, self.L, function, *args)
 
     def _resume_paused(self) -> None:
         """Learners paused at an episode end (a stopped run, now resumed) start their next episode."""

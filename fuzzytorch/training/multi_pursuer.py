@@ -68,6 +68,9 @@ class MultiPursuerGameConfig:
         able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
         if method.name != "classical" and not METHODS[method.name].observation_inputs:
             raise ValueError(f"game=multi_pursuer takes method=classical or one of {able}, got {method.name}")
+        if getattr(method, "symmetry", "none") != "none":  # the game has no mirror (refused here, at composition)
+            raise ValueError(f"method.symmetry={method.symmetry} needs a game with a mirror symmetry; "
+                             f"game=multi_pursuer has none: use method.symmetry=none")
 
     def evaluation_keys(self, device: Any = "cpu") -> torch.Tensor:
         """The keys of the evaluation starts (one start for ``start=matlab``)."""

@@ -88,7 +88,7 @@ def load_trainer_state(self, state: dict) -> None:
         self.best_score[role] = b["score"].numpy().copy()
         self.best_episode[role] = b["episode"].numpy().copy()
         self.best_actor[role] = {k: v.clone() for k, v in b["actor"].items()}
-    self.last_good = state["last_good"]
+    self.last_good = {role: _as_agent_state(self.agents[role], good) for role, good in state["last_good"].items()}
     self.pending = state["pending"]
     self.eval_history = [{k: (np.array(v, dtype=float) if isinstance(v, list) else v) for k, v in rec.items()}
                          for rec in state["eval_history"]]
@@ -99,3 +99,16 @@ def load_trainer_state(self, state: dict) -> None:
     torch.set_rng_state(state["rng"]["torch"])
     if not torch.equal(state["rng"]["keys"].to(self.keys.device), self.keys):
         raise ValueError("the checkpoint was written by a run with another seed or number of learners")
+
+
+def _as_agent_state(agent, good: dict) -> dict:
+    """A learner's last finite state as the agent holds its state now: a state an older version wrote (a dense
+    Q(λ) trace, no cells) goes through the agent's own reading of it (its ``load_state_dict``), as the agent's
+    state does."""
+    if set(good) == set(agent.state()):
+        return good
+    current = {k: v.clone() for k, v in agent.state_dict().items()}
+    agent.load_state_dict(dict(good))
+    converted = {k: v.clone() for k, v in agent.state().items()}
+    agent.load_state_dict(current)
+    return converted
