@@ -30,3 +30,11 @@ def check_choice(prefix: str, name: str, value: object, choices: tuple) -> None:
 
 def _number(x: float) -> str:
     return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
+def check_positive(name: str, value: float) -> float:
+    """``value`` as a float; ``ValueError("<name> must be a finite number > 0, got <value>")`` where it is not."""
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value}")
+    return value

@@ -268,7 +268,7 @@ def test_learning_rates_keep_their_end_values_after_the_schedule():
 
 
 def test_a_paused_run_says_so_and_train_py_continues_it_in_its_directory(tmp_path):
-    """The issue's case: train.episodes=200 train.stop_after=100, then a bare resume= (here 6 and 3)."""
+    """The reported case: train.episodes=200 train.stop_after=100, then a bare resume= (here 6 and 3)."""
     out = tmp_path / "run"
     args = ["train.episodes=6", "train.stop_after=3", "learners=2", "game.max_steps=150", f"hydra.run.dir={out}"]
     proc = run_train_py(args, cwd=tmp_path)

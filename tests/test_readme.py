@@ -15,7 +15,8 @@ import pytest
 from conftest import ROOT, compose
 
 from fuzzytorch.training import run, to_config
-from fuzzytorch.training.loop import default_select_positions, estimate_memory
+from fuzzytorch.training.loop import default_select_positions
+from fuzzytorch.training.memory import estimate_memory
 
 README = (ROOT / "README.md").read_text()
 SEPARATOR = re.compile(r"^\|(\s*:?-{3,}:?\s*\|)+$")

@@ -15,7 +15,7 @@ from conftest import compose, run_train_py
 
 from fuzzytorch.training import RunRefused, Trainer, run, to_config
 from fuzzytorch.training.config import Config, TrainConfig, resume_config
-from fuzzytorch.training.loop import estimate_memory
+from fuzzytorch.training.memory import estimate_memory
 
 run_module = importlib.import_module("fuzzytorch.training.run")  # the module, not the function of that name
 
@@ -98,7 +98,7 @@ def test_a_run_sets_its_threads_records_its_engine_and_warns_when_a_resume_chang
 def test_too_many_learners_for_the_memory_are_refused_with_the_estimate(tmp_path, monkeypatch):
     cfg = to_config(compose(["learners=1048576"]))  # within the range of `learners`
     need = estimate_memory(cfg)
-    assert need > 32 * 2**30  # the issue measured ~32 GB before it was killed
+    assert need > 32 * 2**30  # measured: ~32 GB before it was killed
     assert need == 1048576 * estimate_memory(to_config(compose(["learners=1"])))
     monkeypatch.setattr(run_module, "available_memory", lambda: 16 * 2**30)
     message = (rf"learners=1048576 with train.episodes=1000 needs about {need / 2**30:.1f} GiB \(\d+ KiB per "

@@ -216,7 +216,7 @@ def test_learning_rate_schedules_follow_eqs_38_39(small_overrides):
 
 @pytest.mark.learning
 def test_qlfis_learns_case_1_within_10_percent_of_classical(tmp_path):
-    """Case 1, 8 learners, 300 episodes, compiled (~25 s here; the issue asks for a reduced budget).
+    """Case 1, 8 learners, 300 episodes, compiled (~25 s here: a reduced budget).
 
     Why 300: from K = 0 the learners capture in nearly every episode after ~25 episodes, and by episode ~200 the
     best controller kept by the periodic evaluation (every 10 episodes, on training starts) is within a few

@@ -31,6 +31,7 @@ import torch
 from torch import Tensor
 
 from fuzzytorch import rng
+from fuzzytorch._checks import check_positive
 from fuzzytorch.games.protocol import Box, Discrete, StepResult
 
 ROLE = "agent"
@@ -45,13 +46,6 @@ def angle_normalize(angle: Tensor) -> Tensor:
         tensor(-1.5708, dtype=torch.float64)
     """
     return torch.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
-
-
-def _check_positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value}")
-    return value
 
 
 def _check_steps(value: int) -> int:
@@ -77,7 +71,7 @@ class _ClassicControl:
     max_steps: int
 
     def _validate(self, **positive: float) -> None:
-        checked = {name: _check_positive(name, value) for name, value in positive.items()}
+        checked = {name: check_positive(name, value) for name, value in positive.items()}
         checked["max_steps"] = _check_steps(self.max_steps)
         checked["dtype"] = _check_dtype(self.dtype)
         for name, value in checked.items():  # plain Python numbers, so that a Hydra `2` behaves as a float

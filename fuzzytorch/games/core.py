@@ -14,6 +14,8 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
+from fuzzytorch._checks import check_positive
+
 PLAYERS = ("pursuer", "evader")
 CASES = (1, 2, 3)
 CAPTURE_TESTS = ("sampled", "swept")
@@ -116,13 +118,6 @@ def select_state(mask: Tensor, if_true: GameState, if_false: GameState) -> GameS
     ``state = select_state(done, state, game.step(state, u_p, u_e).state)``.
     """
     return GameState(*(torch.where(mask, a, b) for a, b in zip(if_true, if_false, strict=True)))
-
-
-def _check_positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value}")
-    return value
 
 
 def _check_steer(name: str, value: float) -> float:
@@ -235,14 +230,14 @@ class PursuitEvasion:
         if self.capture not in CAPTURE_TESTS:
             raise ValueError(f"capture must be one of {list(CAPTURE_TESTS)}, got {self.capture!r}")
         checked = {
-            "pursuer_speed": _check_positive("pursuer_speed", self.pursuer_speed),
-            "evader_speed": _check_positive("evader_speed", self.evader_speed),
-            "pursuer_wheelbase": _check_positive("pursuer_wheelbase", self.pursuer_wheelbase),
-            "evader_wheelbase": _check_positive("evader_wheelbase", self.evader_wheelbase),
+            "pursuer_speed": check_positive("pursuer_speed", self.pursuer_speed),
+            "evader_speed": check_positive("evader_speed", self.evader_speed),
+            "pursuer_wheelbase": check_positive("pursuer_wheelbase", self.pursuer_wheelbase),
+            "evader_wheelbase": check_positive("evader_wheelbase", self.evader_wheelbase),
             "pursuer_max_steer": _check_steer("pursuer_max_steer", self.pursuer_max_steer),
             "evader_max_steer": _check_steer("evader_max_steer", self.evader_max_steer),
-            "time_step": _check_positive("time_step", self.time_step),
-            "capture_radius": _check_positive("capture_radius", self.capture_radius),
+            "time_step": check_positive("time_step", self.time_step),
+            "capture_radius": check_positive("capture_radius", self.capture_radius),
             "pursuer_heading": _check_finite("pursuer_heading", self.pursuer_heading),
             "evader_heading": _check_finite("evader_heading", self.evader_heading),
         }

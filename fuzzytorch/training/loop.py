@@ -34,7 +34,7 @@ log = logging.getLogger("fuzzytorch")
 
 # (training_starts, default_select_positions and selection_scores live in training/scoring.py; importable here too)
 __all__ = ["AllLearnersDiverged", "Trainer", "TrainingInterrupted", "build_agent", "default_select_positions",
-           "estimate_memory", "selection_scores", "training_starts"]
+           "selection_scores", "training_starts"]
 
 
 class AllLearnersDiverged(RuntimeError):
@@ -79,26 +79,6 @@ def action_bound(space, role: str) -> float:
         raise ValueError(f"the fuzzy actor-critics need a one-dimensional action [-a, a]; the role {role!r} has "
                          f"{space}")
     return float(space.high[0])
-
-
-# Copies of every agent's state that a trainer holds at its peak: the state, the last finite one, the best
-# controller, an evaluation round's snapshot, the engine's packed carry (in and out), and the temporaries of a tick
-# and of the greedy evaluations (measured: 0.9-1.9x the real peak of the three methods at 5000-20000 learners).
-STATE_COPIES = 24
-RECORD_BYTES = 5 * 8  # the four (L, E) records and an agent statistic (QLFIS: clipped ticks), 8 bytes each
-
-
-def estimate_memory(cfg: Config) -> int:
-    """About how many bytes a :class:`Trainer` of ``cfg`` needs: per learner, its records of every episode (twice:
-    a checkpoint copies them) and :data:`STATE_COPIES` copies of its agents' state, times ``cfg.learners``."""
-    one = dataclasses.replace(cfg, learners=1, log=dataclasses.replace(cfg.log, learners=[]))
-    keys, dtype = rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
-    game = cfg.game.protocol_game(one, dtype)
-    state = sum(t.numel() * t.element_size() for role in game.roles
-                for t in build_agent(one, role, game, keys, dtype).state().values())
-    game_and_counters = 32 * 8
-    per_learner = 2 * RECORD_BYTES * cfg.train.episodes + STATE_COPIES * state + game_and_counters
-    return per_learner * cfg.learners
 
 
 class Trainer:

@@ -2,16 +2,39 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
+import torch
+
+from fuzzytorch import rng
 from fuzzytorch.agents import METHODS
 from fuzzytorch.training.config import Config
-from fuzzytorch.training.loop import estimate_memory
+from fuzzytorch.training.loop import build_agent
 from fuzzytorch.training.rundir import RunRefused
+
+# Copies of every agent's state that a trainer holds at its peak: the state, the last finite one, the best
+# controller, an evaluation round's snapshot, the engine's packed carry (in and out), and the temporaries of a tick
+# and of the greedy evaluations (measured: 0.9-1.9x the real peak of the three methods at 5000-20000 learners).
+STATE_COPIES = 24
+RECORD_BYTES = 5 * 8  # the four (L, E) records and an agent statistic (QLFIS: clipped ticks), 8 bytes each
+
+
+def estimate_memory(cfg: Config) -> int:
+    """About how many bytes a :class:`Trainer` of ``cfg`` needs: per learner, its records of every episode (twice:
+    a checkpoint copies them) and :data:`STATE_COPIES` copies of its agents' state, times ``cfg.learners``."""
+    one = dataclasses.replace(cfg, learners=1, log=dataclasses.replace(cfg.log, learners=[]))
+    keys, dtype = rng.learner_keys(cfg.seed, 1), getattr(torch, cfg.dtype)
+    game = cfg.game.protocol_game(one, dtype)
+    state = sum(t.numel() * t.element_size() for role in game.roles
+                for t in build_agent(one, role, game, keys, dtype).state().values())
+    game_and_counters = 32 * 8
+    per_learner = 2 * RECORD_BYTES * cfg.train.episodes + STATE_COPIES * state + game_and_counters
+    return per_learner * cfg.learners
 
 
 def check_memory(cfg: Config, have: int | None) -> None:
-    """Refuse a learner count whose memory estimate (:func:`~fuzzytorch.training.loop.estimate_memory`) exceeds
+    """Refuse a learner count whose memory estimate (:func:`estimate_memory`) exceeds
     ``have``, the bytes available (:func:`available_memory`; None: unknown, nothing refused)."""
     method = METHODS.get(cfg.method.name)
     if method is None or (method.builder is None and cfg.method.name != "classical"):
