@@ -12,13 +12,14 @@
 # must not stop the others. A run whose results.json exists is not run again, so a second call completes an
 # interrupted comparison. Exits non-zero naming the runs (or the report) that failed.
 set -uo pipefail
-cd "$(dirname "$0")/.."
 if [ $# -lt 1 ]; then
   echo "usage: bash scripts/comparison.sh OUT [override ...]" >&2
   exit 2
 fi
-OUT=$1
+mkdir -p "$1" || exit 2
+OUT=$(cd "$1" && pwd -P)  # OUT as the caller named it, before the script moves to the project's root
 shift
+cd "$(dirname "$0")/.."
 OVERRIDES=("$@")
 JOBS=${JOBS:-2}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1  # one thread per process: two processes, two cores

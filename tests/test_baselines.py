@@ -378,7 +378,7 @@ def test_dai_exploration_is_0_1_over_the_episode():
 
 
 # ---------------------------------------------------------------------------------------------- end to end
-@pytest.mark.parametrize("method", ["qlearning", "dai"])
+@pytest.mark.parametrize("method", ["qlearning", pytest.param("dai", marks=pytest.mark.slow)])
 def test_train_py_trains_the_baseline_and_writes_results(tmp_path, method, small_overrides):
     out = tmp_path / "run"
     proc = run_train_py([f"method={method}", "train.episodes=3", "learners=2", *small_overrides,

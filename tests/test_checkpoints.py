@@ -233,6 +233,7 @@ def test_resume_continues_the_checkpoints_own_configuration(paused):
     assert (cfg.train.stop_after, cfg.eval.positions, cfg.log.per_learner_max) == (5, [[2.0, 4.0]], 0)
 
 
+@pytest.mark.slow  # (compiled, through the trainer: tests/test_engine.py)
 def test_a_grown_budget_is_the_uninterrupted_run_of_the_larger_budget(tmp_path):
     """6 episodes, then resumed to 10: bit for bit the run of 10 episodes whose learning rates decrease over 6."""
     small = ["game.max_steps=150", "train.progress=false", "learners=3", "eval.every=2", "seed=4"]

@@ -180,10 +180,10 @@ def test_eager_ticks_match_a_hand_driven_tick_loop():
 
 
 @pytest.mark.parametrize(("label", "case", "method", "learners"), [
-    ("qlfis", 1, None, 3),
+    pytest.param("qlfis", 1, None, 3, marks=pytest.mark.slow),  # qlfis compiled: the compiled_batch tests
     pytest.param("qlfis, both roles learn (case 3)", 3, None, 2, marks=pytest.mark.slow),
     pytest.param("dai (torch.func gradients of a network)", 1, DaiConfig(), 2, marks=pytest.mark.slow),
-    ("tabular Q(lambda)", 1, QLearningConfig(), 3),
+    pytest.param("tabular Q(lambda)", 1, QLearningConfig(), 3, marks=pytest.mark.slow),
     ("a user's agent, no engine code", 1, FirstOrderCriticConfig(), 2),
 ])
 def test_compiled_engine_matches_the_eager_one(label, case, method, learners):

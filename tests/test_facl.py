@@ -230,9 +230,9 @@ def facl_trainer(method, learners: int, case: int = 1, role: str = "pursuer", co
 
 ENGINE_CASES = [
     ("facl, case 1", FACLConfig(), 1, "pursuer"),
-    ("rgfacl, case 2", RGFACLConfig(), 2, "pursuer"),
 ]
 MORE_ENGINE_CASES = [  # (slow: each is a compile of its own)
+    ("rgfacl, case 2", RGFACLConfig(), 2, "pursuer"),
     ("facl, both learn (case 3)", FACLConfig(), 3, "both"),
     ("rgfacl, evader only", RGFACLConfig(), 1, "evader"),
     ("facl, case 2, linear actor", FACLConfig(actor_update="linear"), 2, "pursuer"),
@@ -272,7 +272,7 @@ def test_every_option_and_case_compiles_and_matches_eager(label, method, case, r
 
 
 # ---------------------------------------------------------------------------------------------- runs
-@pytest.mark.parametrize("method", ["facl", "rgfacl"])
+@pytest.mark.parametrize("method", ["facl", pytest.param("rgfacl", marks=pytest.mark.slow)])
 def test_learner_k_of_a_batch_is_the_single_run_with_seed_plus_k(method, small_overrides):
     base = [f"method={method}", "train.episodes=4", *small_overrides]
     batch = Trainer(to_config(compose([*base, "learners=3", "seed=5"])))
@@ -287,7 +287,8 @@ def test_learner_k_of_a_batch_is_the_single_run_with_seed_plus_k(method, small_o
     assert not torch.equal(state["actor.consequents"][2], state["actor.consequents"][1])
 
 
-@pytest.mark.parametrize("method", ["facl", pytest.param("rgfacl", marks=pytest.mark.slow)])
+@pytest.mark.slow  # (a paused compiled run resumes to the straight one: tests/test_engine.py)
+@pytest.mark.parametrize("method", ["facl", "rgfacl"])
 def test_resume_equals_the_uninterrupted_run(method, tmp_path, small_overrides):
     base = [f"method={method}", "train.episodes=8", "learners=2", "eval.every=2", *small_overrides]
     straight = run(compose(base), tmp_path / "straight")

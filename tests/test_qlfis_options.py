@@ -241,6 +241,7 @@ def shares_within_classical(results: dict, tolerance: float = 0.05) -> tuple[int
 
 
 @pytest.mark.learning
+@pytest.mark.slow
 def test_the_robust_preset_learns_case_1_with_a_reduced_budget(tmp_path):
     """Case 1, 16 learners (seeds 0-15), 300 episodes, compiled (~30 s).  Measured: the preset puts 9 of 16 final
     controllers within 5 % of classical at all four Table II starts (7 capture from no start yet: the schedules of

@@ -202,6 +202,7 @@ def test_ppo_run_writes_the_trainers_results_and_learner_k_is_seed_plus_k(sb3, t
         torch.testing.assert_close(last.agents["pursuer"].state()[name][1:], value, rtol=0, atol=0)
 
 
+@pytest.mark.slow  # (PPO runs through the same runner in the default run)
 def test_sac_trains_an_evader_and_the_report_puts_both_beside_a_fuzzy_method(sb3, tmp_path):
     from fuzzytorch.report import write_report
 

@@ -80,6 +80,7 @@ def test_same_command_twice_gives_identical_results(tmp_path, small_overrides):
     assert a == b
 
 
+@pytest.mark.slow  # (compiled, the default engine: tests/test_engine.py; eagerly for FACL: tests/test_facl.py)
 def test_learner_k_of_a_batch_is_the_single_run_with_seed_plus_k(small_overrides):
     batch = Trainer(to_config(compose(["train.episodes=4", "learners=3", "seed=5", *small_overrides])))
     batch.train()
