@@ -432,7 +432,9 @@ def test_episode_starts_and_resets_between_chunks_do_not_depend_on_the_batch(ove
     """What the trainer computes eagerly between chunks runs on the padded lanes too: learners 0 and 16 of a batch
     of 17 get their single runs' schedules and starts bit for bit at every episode (eager kernels round a short
     tensor's ``pow`` or ``cos``, or a longer one's tail, apart from its vector body: learner 0 of 17 and the single
-    run differed in the last bit from episode 26 or 85 on)."""
+    run differed in the last bit from episode 26 or 85 on in the schedules of the first two cases, which fail
+    without the padding; the multi-pursuer ring starts' ``cos``/``sin`` agreed even unpadded, so that case guards
+    the resets rather than reproducing a difference)."""
     from conftest import compose
 
     from fuzzytorch.training import to_config

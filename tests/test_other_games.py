@@ -49,6 +49,11 @@ def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
     (["game=cartpole", "method=ppo"], "method=ppo plays the two-car game only; game=cartpole"),
     (["game=case1", "method=fql"], "method=fql needs a discrete action; game=case1 has Box(names=('steer',)"),
     (["game=gymnasium", "game.id=Pendulum-v1", "method=fql"], "method=fql needs a discrete action; game=gymnasium"),
+    # a mirror-symmetric method on a game without a mirror: at composition, not when the agent is built
+    (["game=gymnasium", "game.id=Pendulum-v1", "method=qlfis_robust"], "method.symmetry=actor needs a game with a "
+                                                                        "mirror symmetry; game=gymnasium has none"),
+    (["game=mountain_car_continuous", "method=qlfis_robust", "method.symmetry=actor"],
+     "method.symmetry=actor needs a game with a mirror symmetry; game=mountain_car_continuous has none"),
 ])
 def test_bad_settings_of_the_other_games_fail_at_composition(overrides, message):
     with pytest.raises(ValueError, match=re.escape(message)):

@@ -45,6 +45,15 @@ def check_action_space(method: str, game: str, space: Any, two_cars: bool = Fals
                          f"of {discrete}")
 
 
+def check_mirror(method: Any, game: str, mirrored: bool) -> None:
+    """Refuses (``ValueError``) a mirror-symmetric method (``method.symmetry`` other than none) on a game without a
+    mirror symmetry (``mirrored``: whether the game has one), at composition rather than when the agent is built."""
+    symmetry = getattr(method, "symmetry", "none")
+    if symmetry != "none" and not mirrored:
+        raise ValueError(f"method.symmetry={symmetry} needs a game with a mirror symmetry; game={game} has none: "
+                         f"use method.symmetry=none")
+
+
 class TwoCarHooks:
     """What the trainer asks of the two-car game's configuration (:class:`~fuzzytorch.training.config.GameConfig`,
     which holds the fields)."""
@@ -97,12 +106,17 @@ class _ReturnGame:
         return ReturnScoring(game, cfg.learners, cfg.eval.select_starts, strategies, game.max_steps, device)
 
     def check_method(self, method: Any) -> None:
-        """Whether ``method`` serves this game's action space (:func:`check_action_space`)."""
+        """Whether ``method`` serves this game's action space (:func:`check_action_space`) and, if it is mirror
+        symmetric, the game has a mirror (:func:`check_mirror`)."""
         check_action_space(method.name, self.name, self.action_space_probe())
+        check_mirror(method, self.name, self.has_mirror())
 
     def action_space_probe(self) -> Any:
         game = self.protocol_game(None, None)
         return game.action_space(game.roles[0])
+
+    def has_mirror(self) -> bool:
+        return hasattr(self.protocol_game(None, None), "mirrored")
 
 
 
@@ -155,6 +169,9 @@ class GymnasiumGameConfig(_ReturnGame):
         from fuzzytorch.games.vector import _space
 
         return _space(gymnasium.make(self.id).action_space, "action")
+
+    def has_mirror(self) -> bool:
+        return False  # a user's env: no known mirror
 
     def scoring(self, cfg: Any, game: Any, strategies: dict[str, Any], dtype: Any, device: Any) -> Any:
         """The mean greedy return over ``cfg.eval.select_starts`` episodes of Gymnasium's env, fixed seeds."""

@@ -62,15 +62,15 @@ class MultiPursuerGameConfig:
         return ReturnScoring(game, cfg.learners, cfg.eval.select_starts, strategies, game.max_steps, device)
 
     def check_method(self, method: Any) -> None:
-        """A fuzzy method that builds its inputs from the observation space, or ``classical``."""
+        """A fuzzy method that builds its inputs from the observation space, or ``classical``; a mirror-symmetric one
+        refused (the game has no mirror)."""
         from fuzzytorch.agents import METHODS
+        from fuzzytorch.training.game_configs import check_mirror
 
         able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
         if method.name != "classical" and not METHODS[method.name].observation_inputs:
             raise ValueError(f"game=multi_pursuer takes method=classical or one of {able}, got {method.name}")
-        if getattr(method, "symmetry", "none") != "none":  # the game has no mirror (refused here, at composition)
-            raise ValueError(f"method.symmetry={method.symmetry} needs a game with a mirror symmetry; "
-                             f"game=multi_pursuer has none: use method.symmetry=none")
+        check_mirror(method, self.name, hasattr(self.protocol_game(None, None), "mirrored"))
 
     def evaluation_keys(self, device: Any = "cpu") -> torch.Tensor:
         """The keys of the evaluation starts (one start for ``start=matlab``)."""
