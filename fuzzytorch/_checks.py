@@ -38,3 +38,12 @@ def check_positive(name: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{name} must be a finite number > 0, got {value}")
     return value
+
+
+def check_mirror(method: object, game: str, mirrored: bool) -> None:
+    """Refuses (``ValueError``) a mirror-symmetric method (``method.symmetry`` other than none) on a game without a
+    mirror symmetry (``mirrored``: whether the game has one), at composition rather than when the agent is built."""
+    symmetry = getattr(method, "symmetry", "none")
+    if symmetry != "none" and not mirrored:
+        raise ValueError(f"method.symmetry={symmetry} needs a game with a mirror symmetry; game={game} has none: "
+                         f"use method.symmetry=none")

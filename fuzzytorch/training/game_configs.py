@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from fuzzytorch._checks import check_range
+from fuzzytorch._checks import check_mirror, check_range
 from fuzzytorch.games import classical_policies
 from fuzzytorch.games.two_cars import TwoCarGame
 from fuzzytorch.training.multi_pursuer import MultiPursuerGameConfig
@@ -43,15 +43,6 @@ def check_action_space(method: str, game: str, space: Any, two_cars: bool = Fals
     elif not entry.discrete_action:
         raise ValueError(f"method={method} plays the two-car game only; game={game} (a discrete action) takes one "
                          f"of {discrete}")
-
-
-def check_mirror(method: Any, game: str, mirrored: bool) -> None:
-    """Refuses (``ValueError``) a mirror-symmetric method (``method.symmetry`` other than none) on a game without a
-    mirror symmetry (``mirrored``: whether the game has one), at composition rather than when the agent is built."""
-    symmetry = getattr(method, "symmetry", "none")
-    if symmetry != "none" and not mirrored:
-        raise ValueError(f"method.symmetry={symmetry} needs a game with a mirror symmetry; game={game} has none: "
-                         f"use method.symmetry=none")
 
 
 class TwoCarHooks:

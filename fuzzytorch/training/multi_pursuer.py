@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from fuzzytorch import rng
-from fuzzytorch._checks import check_range
+from fuzzytorch._checks import check_mirror, check_range
 from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play
 
 
@@ -65,7 +65,6 @@ class MultiPursuerGameConfig:
         """A fuzzy method that builds its inputs from the observation space, or ``classical``; a mirror-symmetric one
         refused (the game has no mirror)."""
         from fuzzytorch.agents import METHODS
-        from fuzzytorch.training.game_configs import check_mirror
 
         able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
         if method.name != "classical" and not METHODS[method.name].observation_inputs:
