@@ -432,3 +432,58 @@ def test_a_run_checkpointed_with_dense_traces_resumes(small_overrides):
     assert resumed.last_good["pursuer"]["eligibility"].shape == (2, 19)
     resumed.train()
     assert resumed.status() == "finished" and (resumed.lengths > 0).all()
+
+
+# ---------------------------------------------------------------------------------------------- compiled, in place
+def test_the_engine_keeps_the_q_table_and_its_trace_apart_from_the_carry():
+    """The cheap check of the test below: of Q(λ)'s state, the table and the trace's values and cells (at least
+    APART values a learner) are left out of the packed carry and given back as they are."""
+    from fuzzytorch.training.engine import APART, Packer
+
+    agent = QLearningAgent(QLearningConfig(), 3, rng.learner_keys(0, 3), max_steer=0.5, episodes=10)
+    state = agent.state()
+    packer = Packer(state, 3, APART)
+    names = list(state)  # a dict flattens in key order
+    apart = [names[i] for i, spec in enumerate(packer.leaves) if spec.group < 0]
+    assert apart == ["q", "eligibility", "eligibility_index"]
+    packed = packer.pack(state)
+    assert [t.shape for t in packed] == [(2, 3), (1, 3)]  # alpha, epsilon; keys
+    back = packer.unpack(packed, packer.apart(list(state.values())))
+    assert all(back[n] is state[n] for n in apart)
+    assert all(torch.equal(back[n], state[n]) for n in names)
+
+
+@pytest.mark.slow
+def test_the_compiled_engine_updates_the_q_table_in_place_and_matches_the_eager_one(small_overrides):
+    """The compiled loop does not carry the 525-cell table and its trace (copied whole every tick) but updates them
+    where they lie; a compiled chunk of 24 ticks is the eager one's to rounding (the same visits, captures, cells)."""
+    base = ["method=qlearning", "learners=2", "train.episodes=1", "eval.every=0", "train.chunk=24", *small_overrides]
+    compiled = Trainer(to_config(compose([*base, "train.compile=true"])))
+    eager = Trainer(to_config(compose([*base, "train.compile=false"])))
+    for trainer in (compiled, eager):
+        trainer.step()
+    assert compiled.engine.compiled and not compiled.engine.retried
+    apart = [spec.shape for spec in compiled.engine._packer.leaves if spec.group < 0]
+    assert (16, 15, 5, 7) in apart and (16, 19) in apart  # the table, the trace's values (16 lanes)
+    a, b = compiled.agents["pursuer"].state(), eager.agents["pursuer"].state()
+    assert torch.equal(compiled.steps, eager.steps) and int(compiled.steps.sum()) == 48
+    assert torch.equal(a["eligibility_index"], b["eligibility_index"])
+    torch.testing.assert_close(a["q"], b["q"], rtol=0, atol=1e-12)
+    torch.testing.assert_close(a["eligibility"], b["eligibility"], rtol=0, atol=1e-12)
+    assert a["q"].abs().sum() > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["qlearning", "dai"])
+def test_learner_16_of_a_compiled_batch_of_17_is_its_single_run(method, small_overrides):
+    """17 learners run on 32 lanes with the table (Q(λ)) or the network's weights and traces (Dai) updated in place;
+    learner 16 is the single run of seed 16 (16 lanes), bit for bit."""
+    base = [f"method={method}", "train.episodes=2", "eval.every=0", "train.compile=true", *small_overrides]
+    batch = Trainer(to_config(compose([*base, "learners=17"])))
+    batch.train()
+    single = Trainer(to_config(compose([*base, "learners=1", "seed=16"])))
+    single.train()
+    assert (batch.engine.lanes, single.engine.lanes) == (32, 16)
+    np.testing.assert_array_equal(batch.lengths[16], single.lengths[0])
+    for name, value in single.agents["pursuer"].state().items():
+        assert torch.equal(batch.agents["pursuer"].state()[name][16], value[0]), name

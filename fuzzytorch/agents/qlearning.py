@@ -302,7 +302,10 @@ class QLearningAgent(Agent):
             step = alpha * td_error.view(L, 1) * new_e  # eq. (7)
 
         update = (t.active & torch.isfinite(td_error)).view(L, 1)  # a non-finite TD error is never applied
-        new_q = q.reshape(L, -1).scatter_add(1, new_cells, torch.where(update, step, 0.0))
+        # index_put rather than scatter_add: compiled in place (the engine updates a large leaf where it lies), inductor
+        # writes the K sums into the table itself instead of a copy of it; the K cells are distinct, so each is one add
+        rows = torch.arange(L, device=cells.device).view(L, 1).expand_as(new_cells)
+        new_q = q.reshape(L, -1).index_put((rows, new_cells), torch.where(update, step, 0.0), accumulate=True)
         return {**state, "q": new_q.view(state["q"].shape),
                 "eligibility": torch.where(update, new_e, e).view(state["eligibility"].shape),
                 "eligibility_index": torch.where(update, new_cells, cells)}, td_error

@@ -6,10 +6,12 @@ agent a user writes run through the same code.  Two ways, the same functions:
 - **eager**: a Python loop over the tick (``train.compile=false``, and when a compile fails).
 - **compiled** (the default, whatever the budget): the tick inside ``torch.while_loop``, compiled by
   ``torch.compile(fullgraph=True, dynamic=False)`` into one call of up to ``chunk`` ticks.  A loop and not ``chunk``
-  unrolled ticks, because inductor's code generation is superlinear in graph size.  The loop carries the whole
+  unrolled ticks, because inductor's code generation is superlinear in graph size.  The loop carries the
   :class:`TickState` packed into one ``(rows, lanes)`` tensor per dtype with the learners *last* (a compiled loop
   pays for every tensor it carries, and with the learners innermost its loops vectorise); inside, every leaf is a
-  ``(lanes, …)`` view again, so agents see their usual shapes.
+  ``(lanes, …)`` view again, so agents see their usual shapes.  The large leaves (:data:`APART` values or more per
+  learner: a Q table, a network's weights and traces) are not carried but updated in place where they lie, so a
+  tick writes only what it changes.
 
 **Batch invariance.**  The compiled code runs on :func:`padded_lanes` ``(L)`` lanes, whole blocks of :data:`LANES`
 (16): the learners, then inactive copies of learner 0 whose results are dropped.  Every learner lane then goes
@@ -62,6 +64,14 @@ COMPILE_OPTIONS = {"cpp_wrapper": True, "realize_opcount_threshold": 4, "realize
 LANES = 16
 
 
+# A leaf of the training state with at least APART values per learner (a Q table, a network's weights and traces)
+# is not carried by the compiled loop but updated in place (Engine._chunk): a carried leaf is written whole into a
+# new carry every tick, and a table updated at a few cells was copied twice a tick.  Measured at 1024 learners, one
+# thread, CPU time: qlearning 0.33 -> 0.99 M learner-steps/s, dai 0.66 -> 1.6 M, qlfis unchanged; keeping every
+# leaf apart was slower (more tensors for each tick to pass, and none of the small ones gains).
+APART = 16
+
+
 def padded_lanes(learners: int) -> int:
     """The lanes the compiled engine runs ``learners`` on: the next multiple of :data:`LANES`."""
     return -(-learners // LANES) * LANES
@@ -70,7 +80,7 @@ def padded_lanes(learners: int) -> int:
 # ---------------------------------------------------------------------------------------------- packing
 @dataclass(frozen=True)
 class _Leaf:
-    group: int  # which packed tensor
+    group: int  # which packed tensor (-1: kept apart, updated in place)
     offset: int  # first row
     shape: tuple[int, ...]  # (L, *shape)
     is_bool: bool
@@ -80,9 +90,11 @@ class Packer:
     """A pytree of ``(L, …)`` tensors <-> one ``(rows, L)`` tensor per storage dtype, learners last.
 
     Floating leaves are grouped by dtype; integer and bool leaves share one int64 tensor.  Unpacking gives views.
+    With ``apart``, a leaf of at least ``apart`` values per learner is not packed: :meth:`pack` leaves it out and
+    :meth:`unpack` takes it, as it is, from ``apart``'s list (in the order of the tree).
     """
 
-    def __init__(self, example: object, learners: int) -> None:
+    def __init__(self, example: object, learners: int, apart: int | None = None) -> None:
         leaves, self.spec = tree_flatten(example)
         self.learners = learners
         self.dtypes: list[torch.dtype] = []
@@ -93,6 +105,9 @@ class Packer:
                 shape = tuple(leaf.shape) if isinstance(leaf, Tensor) else type(leaf).__name__
                 raise ValueError(f"every tensor of the training state must have the learner dim first, "
                                  f"(L={learners}, …); leaf {i} has shape {shape}")
+            if apart is not None and math.prod(leaf.shape[1:]) >= apart:
+                self.leaves.append(_Leaf(-1, 0, tuple(leaf.shape), False))
+                continue
             storage = leaf.dtype if leaf.is_floating_point() else torch.int64
             if storage not in self.dtypes:
                 self.dtypes.append(storage)
@@ -106,12 +121,22 @@ class Packer:
         leaves = tree_flatten(tree)[0]
         parts: list[list[Tensor]] = [[] for _ in self.dtypes]
         for leaf, spec in zip(leaves, self.leaves, strict=True):
+            if spec.group < 0:
+                continue
             parts[spec.group].append(leaf.reshape(self.learners, -1).to(self.dtypes[spec.group]).t())
         return tuple(torch.cat(p) for p in parts)
 
-    def unpack(self, packed: tuple[Tensor, ...]) -> object:
+    def apart(self, leaves: list[Tensor]) -> list[Tensor]:
+        """The leaves (of a flattened tree of this structure) that are kept apart, in order."""
+        return [leaf for leaf, spec in zip(leaves, self.leaves, strict=True) if spec.group < 0]
+
+    def unpack(self, packed: tuple[Tensor, ...], apart: list[Tensor] | None = None) -> object:
         leaves = []
+        rest = iter(apart or ())
         for spec in self.leaves:
+            if spec.group < 0:
+                leaves.append(next(rest))
+                continue
             block = packed[spec.group][spec.offset:spec.offset + math.prod(spec.shape[1:])]
             leaf = block.t().view(spec.shape)
             leaves.append(leaf != 0 if spec.is_bool else leaf)
@@ -175,6 +200,8 @@ class Engine:
         compiled: whether chunks run compiled (after a failed compile: ``False``).
         lanes: the learner lanes of the compiled code (``L`` and its inactive padding).
         compile_seconds: the wall time of the first compiled call (tracing and compiling), once made; 0 eager.
+        retried: whether the compile with the large leaves updated in place failed, so that every leaf is carried
+            (torch 2.13 cannot trace a ``torch.func`` transform in such a loop).
 
     Examples::
 
@@ -195,6 +222,7 @@ class Engine:
         self.compile_seconds = 0.0
         self._packer: Packer | None = None
         self._function: Callable[..., tuple] | None = None
+        self.retried = False
 
     # ------------------------------------------------------------------ eager
     def _run_eager(self, s: TickState, running: Tensor) -> TickResult:
@@ -215,27 +243,36 @@ class Engine:
         (the flattened :class:`TickState`) in place; returns the ``(3, L)`` ended / captured / bad flags.
 
         The flags are carried apart from the state so that the loop's condition reads only them; packing and
-        unpacking happen inside the graph, where they cost next to nothing.
+        unpacking happen inside the graph, where they cost next to nothing.  The large leaves (:data:`APART`) are
+        not carried: the body reads them where they lie and writes their new values into them (``torch.while_loop``
+        lets its body mutate tensors it does not carry, under ``no_grad``), so inductor computes an update of a few
+        entries (``index_put``) in place, and everything else straight into the leaf, instead of into a new
+        carry.
         """
         packer, chunk, tick = self._packer, self.chunk, self._lanes_tick
 
         def cond(k: Tensor, flags: Tensor, *carry: Tensor) -> Tensor:
             return (k < chunk) & (running & (flags[0] == 0) & (flags[2] == 0)).any()
 
+        apart = packer.apart(list(leaves))
+
         def body(k: Tensor, flags: Tensor, *carry: Tensor) -> tuple[Tensor, ...]:
-            result = tick(packer.unpack(carry), running & (flags[0] == 0) & (flags[2] == 0))
+            result = tick(packer.unpack(carry, apart), running & (flags[0] == 0) & (flags[2] == 0))
             new = torch.stack([result.ended, result.captured, result.bad]).to(flags.dtype)
+            for leaf, value in zip(apart, packer.apart(tree_flatten(result.state)[0]), strict=True):
+                leaf.copy_(value)
             return (k + 1, flags | new, *packer.pack(result.state))
 
         k = torch.zeros((), dtype=torch.int64, device=running.device)
         flags = torch.zeros(3, running.shape[0], dtype=torch.int64, device=running.device)
         packed = packer.pack(tree_unflatten(list(leaves), packer.spec))
         out = torch.while_loop(cond, body, (k, flags, *packed))
-        for leaf, value in zip(leaves, tree_flatten(packer.unpack(out[2:]))[0], strict=True):
-            leaf.copy_(value)
+        for leaf, value in zip(leaves, tree_flatten(packer.unpack(out[2:], apart))[0], strict=True):
+            if value is not leaf:
+                leaf.copy_(value)
         return out[1]
 
-    def _compile(self, args: tuple) -> Tensor | None:
+    def _compile(self, args: tuple, started: float | None = None) -> Tensor | None:
         function = _SHARED.get(self.share)
         if function is None:
             log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, a few "
@@ -247,7 +284,7 @@ class Engine:
         else:  # dynamo's code cache holds it: torch.compile of the same function and options traces nothing
             log.info("engine: %d learners on the %d-lane chunk this process compiled already", self.learners,
                      self.lanes)
-        start = time.perf_counter()
+        start = time.perf_counter() if started is None else started
         # (Turning vectorisation off for one learner would compile and tick ~20 % faster, but inductor 2.13 then
         # builds later vectorised graphs of the same process against the wrong headers: left on.)
         compiled = torch.compile(function, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
@@ -255,6 +292,15 @@ class Engine:
             with _cacheable_while_loop():
                 out = compiled(*args)
         except Exception as error:  # no C++ compiler, an op inductor cannot lower, …: the same ticks, eagerly
+            if self._packer.apart(list(args[1:])):
+                # torch 2.13 cannot trace a torch.func transform (a user's agent taking gradients by torch.func)
+                # in a loop body that writes in place: the same loop with every leaf carried (the compile raised
+                # before the loop ran, so nothing was written)
+                log.info("engine: the compile with the large leaves updated in place failed (%s); compiling with "
+                         "every leaf carried", type(error).__name__)
+                self._packer = Packer(tree_unflatten(list(args[1:]), self._packer.spec), self.lanes)
+                self.retried = True
+                return self._compile(args, start)
             log.warning("engine: torch.compile failed (%s: %s); running the ticks eagerly", type(error).__name__,
                         error)
             self.compiled = False
@@ -278,7 +324,7 @@ class Engine:
             leaves, spec = tree_flatten(s)
             lanes, pad = self._lanes_in(leaves, running)
             if self._packer is None:
-                self._packer = Packer(tree_unflatten(lanes[1:], spec), self.lanes)
+                self._packer = Packer(tree_unflatten(lanes[1:], spec), self.lanes, APART)
             elif spec != self._packer.spec:
                 raise ValueError("the training state changed structure between chunks (an agent's state gained or "
                                  "lost an entry)")
@@ -299,13 +345,21 @@ class Engine:
 
         Without padding, a tensor of unusual strides (a view, or a size-1 dim with a stride of 2) is passed as a
         standard copy and written back, rather than compiled for again (the compiled code is specialised on
-        strides)."""
+        strides), and so is a tensor that shares memory with an earlier one."""
         pad = self.lanes - self.learners
         if pad:
             padded = [torch.cat([x, x[:1].expand(pad, *x.shape[1:])]) for x in leaves]
             return [torch.cat([running, running.new_zeros(pad)]), *padded], pad
-        return [running, *(leaf if leaf.stride() == _standard_strides(leaf.shape) else
-                           leaf.clone(memory_format=torch.contiguous_format) for leaf in leaves)], 0
+        # the compiled loop writes the large leaves in place: two leaves sharing memory are passed as copies too
+        seen: set[int] = set()
+        lanes = [running]
+        for leaf in leaves:
+            storage = leaf.untyped_storage().data_ptr()
+            shared = storage in seen and leaf.numel() > 0
+            seen.add(storage)
+            lanes.append(leaf if leaf.stride() == _standard_strides(leaf.shape) and not shared else
+                         leaf.clone(memory_format=torch.contiguous_format))
+        return lanes, 0
 
 
 def on_lanes(lanes: int, learners: int, function: Callable[..., object], *args: object) -> object:
