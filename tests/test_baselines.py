@@ -188,6 +188,11 @@ def test_bins_follow_the_documented_edges():
     x = torch.tensor([-10.0, -math.pi, -math.pi / 2, -1e-12, 0.0, 1e-12, math.pi / 2, math.pi, 10.0], dtype=F64)
     # [e_k, e_k+1): a value on an edge goes to the bin above it; beyond the outer edges, the outer bins.
     assert bin_index(x, edges).tolist() == [0, 0, 1, 1, 2, 2, 3, 3, 3]
+    # torch.bucketize's bins (right=True), NaN and infinities included
+    g = torch.Generator().manual_seed(0)
+    y = torch.cat([torch.randn(200, generator=g, dtype=F64) * 3, edges, -edges, torch.tensor([
+        float("nan"), float("inf"), -float("inf"), -0.0], dtype=F64)])
+    assert torch.equal(bin_index(y, edges), torch.bucketize(y, edges, right=True))
 
     agent = QLearningAgent(QLearningConfig(), 1, rng.learner_keys(0, 1), max_steer=0.5, episodes=1)
     assert tuple(agent.q.shape) == (1, 15, 5, 7)

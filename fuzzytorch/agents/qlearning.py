@@ -131,8 +131,9 @@ def trace_capacity(decay: float, accumulating: bool, dtype: torch.dtype, cells: 
 
 def bin_index(x: Tensor, edges: Tensor) -> Tensor:
     """The bin of each value: ``k`` for ``edges[k−1] <= x < edges[k]``; below the first edge 0, from the last on
-    ``len(edges)``."""
-    return torch.bucketize(x.contiguous(), edges.to(x.dtype), right=True)
+    ``len(edges)`` (NaN too).  ``torch.bucketize(x, edges, right=True)``, as a count of the edges not above ``x``:
+    compiled, a few comparisons fused into the tick instead of a library call per input."""
+    return (~(x.unsqueeze(-1) < edges.to(x.dtype))).sum(-1)
 
 
 class QLearningAgent(Agent):
@@ -279,7 +280,8 @@ class QLearningAgent(Agent):
             decay = torch.where(q_sa >= v_s, decay, torch.zeros_like(decay))
         cells, e = state["eligibility_index"], state["eligibility"].reshape(L, -1)
         decayed = e * decay.view(L, 1)
-        in_row = cells // cfg.actions == s.view(L, 1)  # the live entries of s_t's row
+        first = (s * cfg.actions).view(L, 1)
+        in_row = (cells >= first) & (cells < first + cfg.actions)  # the live entries of s_t's row (no division)
         # (s_t, a_t)'s slot: its own if live, else the smallest decayed value's (Peng's update still reads the row)
         cell = (s * cfg.actions + a).view(L, 1)
         match = cells == cell
