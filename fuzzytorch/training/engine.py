@@ -67,8 +67,8 @@ LANES = 16
 # A leaf of the training state with at least APART values per learner (a Q table, a network's weights and traces)
 # is not carried by the compiled loop but updated in place (Engine._chunk): a carried leaf is written whole into a
 # new carry every tick, and a table updated at a few cells was copied twice a tick.  Measured at 1024 learners, one
-# thread, CPU time: qlearning 0.33 -> 0.99 M learner-steps/s, dai 0.66 -> 1.6 M, qlfis unchanged; keeping every
-# leaf apart was slower (more tensors for each tick to pass, and none of the small ones gains).
+# thread (docs/performance.md): qlearning 3.5x and dai 3.1x faster, qlfis unchanged; keeping every leaf apart was
+# slower (more tensors for each tick to pass, and none of the small ones gains).
 APART = 16
 
 
