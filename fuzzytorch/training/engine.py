@@ -37,6 +37,7 @@ import contextlib
 import itertools
 import logging
 import math
+import os
 import time
 import types
 from collections.abc import Callable, Hashable, Iterator
@@ -46,6 +47,7 @@ import torch
 from torch import Tensor
 from torch.utils._pytree import tree_flatten, tree_unflatten
 
+from fuzzytorch.training import compile_cache
 from fuzzytorch.training.tick import Tick, TickResult, TickState
 
 log = logging.getLogger("fuzzytorch")
@@ -54,6 +56,10 @@ log = logging.getLogger("fuzzytorch")
 # one pays (one learner: ~40 against ~110 µs a tick); realizing shared intermediates early (instead of inlining
 # them into every consumer) roughly halves the compile time at 1024 learners.
 COMPILE_OPTIONS = {"cpp_wrapper": True, "realize_opcount_threshold": 4, "realize_reads_threshold": 2}
+# The same for AOTInductor (whose wrapper is C++ always).
+AOT_OPTIONS = {key: value for key, value in COMPILE_OPTIONS.items() if key != "cpp_wrapper"}
+# FUZZYTORCH_AOT=off: compile with torch.compile in every process instead (dynamo's tracing every time)
+AOT_ENV = "FUZZYTORCH_AOT"
 
 
 # The compiled code runs on a multiple of LANES learner lanes (padded with inactive copies): with the learners the
@@ -237,36 +243,57 @@ class Engine:
 
     def _compile(self, args: tuple) -> Tensor | None:
         function = _SHARED.get(self.share)
+        start = time.perf_counter()
         if function is None:
-            log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, a few "
-                     "seconds when this shape is in torch's compile cache; %d lanes)", self.chunk, self.learners,
+            log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, under a "
+                     "second when this shape is in the compile cache; %d lanes)", self.chunk, self.learners,
                      self.lanes)
             if self._lanes_tick is None:
                 self._lanes_tick = self._make_lanes_tick(self.lanes)
-            function = _own_code(self._chunk)
-        else:  # dynamo's code cache holds it: torch.compile of the same function and options traces nothing
+            function = self._ahead_of_time(args)
+            if function is None:
+                function = self._just_in_time()
+        else:  # this process compiled (or loaded) it already
             log.info("engine: %d learners on the %d-lane chunk this process compiled already", self.learners,
                      self.lanes)
-        start = time.perf_counter()
-        # (Turning vectorisation off for one learner would compile and tick ~20 % faster, but inductor 2.13 then
-        # builds later vectorised graphs of the same process against the wrong headers: left on.)
-        compiled = torch.compile(function, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        # (torch.compile's graph cache needs the loop marked cacheable; a loaded package needs nothing, not even
+        # inductor's import)
+        tracing = _cacheable_while_loop() if getattr(function, "loader", None) is None else contextlib.nullcontext()
         try:
-            with _cacheable_while_loop():
-                out = compiled(*args)
+            with tracing:
+                out = function(*args)
         except Exception as error:  # no C++ compiler, an op inductor cannot lower, …: the same ticks, eagerly
             log.warning("engine: torch.compile failed (%s: %s); running the ticks eagerly", type(error).__name__,
                         error)
             self.compiled = False
             return None
         self.compile_seconds = time.perf_counter() - start
-        self._function = compiled
+        self._function = function
         if self.share is not None and self.share not in _SHARED:
             while len(_SHARED) >= MAX_SHARED:
                 del _SHARED[next(iter(_SHARED))]
             _SHARED[self.share] = function
         log.info("engine: compiled in %.1f s", self.compile_seconds)
         return out
+
+    def _ahead_of_time(self, args: tuple) -> Callable[..., Tensor] | None:
+        """The chunk exported and compiled by AOTInductor, or loaded from the compile cache
+        (:mod:`~fuzzytorch.training.compile_cache`); None where that fails (then :meth:`_just_in_time`)."""
+        if os.environ.get(AOT_ENV, "").strip().lower() in compile_cache.OFF:
+            return None
+        tick = self._lanes_tick
+        try:
+            key = None if self.share is None else compile_cache.cache_key(
+                self.share, args, [tick.game, *tick.agents.values()], AOT_OPTIONS)
+            return compile_cache.compiled_chunk(self._chunk, args, key, AOT_OPTIONS)
+        except Exception as error:  # an op AOTInductor cannot export or lower: torch.compile may still
+            log.warning("engine: the ahead-of-time compile failed (%s: %s); compiling just in time",
+                        type(error).__name__, str(error).splitlines()[0] if str(error) else "")
+            return None
+
+    def _just_in_time(self) -> Callable[..., Tensor]:
+        """The chunk under ``torch.compile`` (dynamo traces it in every process; inductor's code is cached)."""
+        return torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
 
     @torch.no_grad()
     def run(self, s: TickState, running: Tensor) -> TickResult:

@@ -1,0 +1,276 @@
+"""The engine's compiled chunks, built ahead of time and kept on disk: a second run of a shape loads in well under a
+second what the first compiled.
+
+The chunk function is traced once by ``torch.export`` (non-strict: Python runs, no dynamo) and compiled by
+AOTInductor into a package (``.pt2``: the chunk as a shared library, its constants, its call spec).  A package is
+loaded by torch's C++ loader (``torch._C._aoti.AOTIModelPackageLoader``) and called with the flat tensors; no
+tracing, no inductor, no C++ compiler on a warm start.  Every compiled chunk goes through this path, cached or not,
+so a warm start and a fresh compile run the same shared library: the same numbers, bit for bit.
+
+**Where.**  ``$FUZZYTORCH_COMPILE_CACHE`` when set (``off``, ``0``, ``false`` or ``no``: nothing is kept, each process
+compiles into a temporary directory), else ``$XDG_CACHE_HOME/fuzzytorch/compiled`` (``~/.cache/...``).  The directory
+is created ``0o700``; one that is a symbolic link, not owned by this user or writable by others is refused (a
+warning, and the chunk compiles into a temporary directory): nothing is ever read from or written through a path
+someone else could have planted.  A package is written into a fresh temporary directory inside it and renamed into
+place (atomic), with a small ``.json`` beside it that holds its SHA-256; one whose checksum, key or call spec does
+not match, or that fails to load, is compiled again, with a warning.  At most :data:`MAX_PACKAGES` are kept (the
+least recently used go first).
+
+**The key** (:func:`cache_key`) is everything that decides the compiled code: the engine's ``share`` key (the
+configuration without seed, learner count and budget; the thread count; the game and agent classes), the dtype,
+shape and strides of every input, the source of every loaded fuzzytorch module and of the modules that define the
+tick's game and agents, torch's and Python's versions, the CPU (its ISA and flags), the C++ compiler and the
+inductor options.  The seed never enters the compiled code (the engine shares one chunk between seeds in a process
+already), so one package serves every seed, budget, pause and resume of a configuration and learner bucket.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import json
+import logging
+import os
+import shutil
+import stat
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Hashable, Sequence
+from pathlib import Path
+
+import torch
+from torch import Tensor
+
+log = logging.getLogger("fuzzytorch")
+
+ENV = "FUZZYTORCH_COMPILE_CACHE"
+OFF = ("off", "0", "false", "no")
+MAX_PACKAGES = 64
+FORMAT = 1  # bumped when what a package holds or how it is called changes
+
+
+class _Chunk(torch.nn.Module):
+    """``function`` as the module ``torch.export`` wants."""
+
+    def __init__(self, function: Callable[..., Tensor]) -> None:
+        super().__init__()
+        self.function = function
+
+    def forward(self, *args: Tensor) -> Tensor:
+        return self.function(*args)
+
+
+# ---------------------------------------------------------------------------------------------- where
+def cache_directory() -> Path | None:
+    """The directory packages are kept in, created if need be, or None: caching turned off, or a directory that is
+    not safely this user's (a warning says why)."""
+    setting = os.environ.get(ENV)
+    if setting is not None and setting.strip().lower() in OFF:
+        return None
+    if setting:
+        path = Path(setting).expanduser()
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        path = Path(base) / "fuzzytorch" / "compiled"
+    path = Path(os.path.abspath(path))
+    try:
+        _make_private(path)
+    except OSError as error:
+        log.warning("engine: not keeping compiled chunks in %s (%s); compiling without a cache (set %s=off to "
+                    "silence this)", path, error, ENV)
+        return None
+    return path
+
+
+def _make_private(path: Path) -> None:
+    """Create ``path`` (each missing part ``0o700``, never through a link) and check it is a private directory."""
+    missing = []
+    probe = path
+    while not os.path.lexists(probe):
+        missing.append(probe)
+        probe = probe.parent
+    for part in reversed(missing):
+        try:
+            os.mkdir(part, 0o700)
+        except FileExistsError:
+            pass
+    _check_private(path)
+
+
+def _check_private(path: Path) -> None:
+    info = os.lstat(path)
+    if stat.S_ISLNK(info.st_mode):
+        raise OSError(f"{path} is a symbolic link")
+    if not stat.S_ISDIR(info.st_mode):
+        raise OSError(f"{path} is not a directory")
+    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+        raise OSError(f"{path} belongs to another user")
+    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise OSError(f"{path} is writable by other users")
+
+
+# ---------------------------------------------------------------------------------------------- the key
+@functools.lru_cache(maxsize=1)
+def _environment() -> str:
+    """What decides the compiled code besides the graph: torch, Python, the CPU, the C++ compiler."""
+    import platform
+
+    flags = model = ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as file:
+            for line in file:
+                if line.startswith("flags") and not flags:
+                    flags = line.split(":", 1)[1].strip()
+                elif line.startswith("model name") and not model:
+                    model = line.split(":", 1)[1].strip()
+                if flags and model:
+                    break
+    except OSError:
+        pass
+    compiler = os.environ.get("CXX") or shutil.which("g++") or shutil.which("clang++") or ""
+    try:
+        info = os.stat(compiler) if compiler else None
+        compiler += f":{info.st_size}:{info.st_mtime_ns}" if info else ""
+    except OSError:
+        pass
+    return repr((torch.__version__, sys.version, platform.machine(), torch.backends.cpu.get_cpu_capability(),
+                 model, flags, compiler, FORMAT))
+
+
+def _module_sources(names: Sequence[str]) -> str:
+    """A hash of the source files of the modules ``names`` and of every loaded ``fuzzytorch`` module."""
+    modules = {name for name in sys.modules if name == "fuzzytorch" or name.startswith("fuzzytorch.")}
+    modules.update(names)
+    digest = hashlib.sha256()
+    for name in sorted(modules):
+        file = getattr(sys.modules.get(name), "__file__", None)
+        digest.update(name.encode())
+        if file and os.path.isfile(file):
+            with open(file, "rb") as source:
+                digest.update(hashlib.sha256(source.read()).digest())
+    return digest.hexdigest()
+
+
+def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object], options: dict) -> str:
+    """The key of the package that compiles ``share`` for the inputs ``args``; ``objects`` (the game, the agents)
+    name the modules whose source enters the key besides fuzzytorch's own."""
+    modules = sorted({cls.__module__ for obj in objects for cls in type(obj).__mro__})
+    inputs = [(str(x.dtype), tuple(x.shape), tuple(x.stride()), str(x.device)) for x in args]
+    text = repr((share, inputs, sorted(options.items()), torch.get_num_threads(), _environment(),
+                 _module_sources(modules)))
+    return hashlib.sha256(text.encode()).hexdigest()[:40]
+
+
+# ---------------------------------------------------------------------------------------------- load or compile
+def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key: str | None,
+                   options: dict) -> Callable[..., Tensor]:
+    """``function`` compiled for ``args`` (it returns one tensor and may write into its inputs): the package of
+    ``key`` when the cache holds a good one, else exported, compiled, kept (when ``key`` and a cache directory are
+    given) and loaded.  Raises what the export or the compile raise."""
+    directory = cache_directory() if key is not None else None
+    if directory is not None:
+        loaded = _load(directory, key, len(args))
+        if loaded is not None:
+            return loaded
+    with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as build:
+        package = Path(build) / "chunk.pt2"
+        _build(function, args, package, options)
+        if directory is None:
+            return _open(package, len(args))
+        target = directory / f"{key}.pt2"
+        digest = _sha256(package)
+        os.replace(package, target)  # a rename: never writes through a link planted at the target
+        meta = directory / f".{key}.json.tmp"
+        with open(os.open(meta, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600),
+                  "w", encoding="utf-8") as file:
+            json.dump({"key": key, "sha256": digest, "inputs": len(args), "torch": torch.__version__}, file)
+        os.replace(meta, directory / f"{key}.json")
+    _prune(directory)
+    loaded = _load(directory, key, len(args))
+    if loaded is None:
+        raise RuntimeError(f"the package just compiled into {directory} did not load")
+    return loaded
+
+
+def _build(function: Callable[..., Tensor], args: Sequence[Tensor], package: Path, options: dict) -> None:
+    import torch._inductor
+
+    start = time.perf_counter()
+    # export and compile on copies: the chunk writes into its inputs, and this is not yet a call of it
+    example = tuple(x.clone() for x in args)
+    with torch.random.fork_rng(devices=[]), warnings.catch_warnings():  # (a compile leaves torch's generator be)
+        warnings.filterwarnings("ignore", category=FutureWarning, message=".*LeafSpec")  # torch's own pickling
+        program = torch.export.export(_Chunk(function), example, strict=False)
+        exported = time.perf_counter()
+        torch._inductor.aoti_compile_and_package(program, package_path=str(package),
+                                                 inductor_configs=dict(options))
+    log.info("engine: exported in %.1f s, compiled by AOTInductor in %.1f s", exported - start,
+             time.perf_counter() - exported)
+
+
+def _load(directory: Path, key: str, inputs: int) -> Callable[..., Tensor] | None:
+    """The package of ``key`` in ``directory``, loaded, or None (none there; a bad one is reported and removed)."""
+    package, meta = directory / f"{key}.pt2", directory / f"{key}.json"
+    if not os.path.lexists(package) and not os.path.lexists(meta):
+        return None
+    try:
+        for path in (package, meta):
+            info = os.lstat(path)
+            if not stat.S_ISREG(info.st_mode) or (hasattr(os, "getuid") and info.st_uid != os.getuid()):
+                raise OSError(f"{path.name} is not a plain file of this user")
+        with open(os.open(meta, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)), encoding="utf-8") as file:
+            record = json.load(file)
+        if record.get("key") != key or record.get("inputs") != inputs:
+            raise ValueError("its record names another chunk")
+        if _sha256(package) != record.get("sha256"):
+            raise ValueError("its checksum does not match (a corrupt or changed file)")
+        loaded = _open(package, inputs)
+        os.utime(package)  # recently used: pruned last
+        return loaded
+    except Exception as error:  # any bad package is compiled again
+        log.warning("engine: the compiled chunk %s in %s cannot be used (%s: %s); compiling it again", key,
+                    directory, type(error).__name__, error)
+        for path in (package, meta):
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+        return None
+
+
+def _open(package: Path, inputs: int) -> Callable[..., Tensor]:
+    """The package's chunk as a function of its flat input tensors, returning its one output tensor."""
+    from torch.utils import _pytree as pytree
+
+    loader = torch._C._aoti.AOTIModelPackageLoader(str(package), "model", False, 1, -1)
+    in_spec, out_spec = (pytree.treespec_loads(spec) for spec in loader.get_call_spec())
+    if in_spec.num_leaves != inputs or out_spec.num_leaves != 1:
+        raise ValueError(f"its call spec takes {in_spec.num_leaves} inputs and gives {out_spec.num_leaves} outputs, "
+                         f"not {inputs} and 1")
+    run = loader.boxed_run
+
+    def chunk(*args: Tensor) -> Tensor:
+        return run(list(args))[0]
+
+    chunk.loader = loader  # keeps the library loaded as long as the function lives
+    return chunk
+
+
+def _prune(directory: Path) -> None:
+    """Keep the :data:`MAX_PACKAGES` most recently used packages."""
+    packages = sorted((p for p in directory.glob("*.pt2") if p.is_file() and not p.is_symlink()),
+                      key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in packages[MAX_PACKAGES:]:
+        for path in (old, old.with_suffix(".json")):
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)), "rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
