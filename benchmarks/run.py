@@ -168,9 +168,15 @@ print(" ".join(f"{x:.2f}" for x in out))
 """
 
 
+def cache_env(cache_dir: str) -> dict[str, str]:
+    """The environment of a process whose compile caches (torch's and the engine's packages) start in ``cache_dir``."""
+    return dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache_dir,
+                FUZZYTORCH_COMPILE_CACHE=os.path.join(cache_dir, "fuzzytorch"))
+
+
 def _compile_probe(cache_dir: str, learners: int, twice: bool) -> list[float]:
     """Wall seconds of the first chunk of one (or two) trainers of one shape, in a fresh process."""
-    env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache_dir)
+    env = cache_env(cache_dir)
     proc = subprocess.run([sys.executable, "-c", _PROBE, str(ROOT), "2" if twice else "1", str(learners)],
                           capture_output=True, text=True, env=env, check=True)
     return [float(x) for x in proc.stdout.split()]
@@ -189,7 +195,7 @@ def section_compile(args: argparse.Namespace, cache: dict) -> None:
 # ---------------------------------------------------------------------------------------------- one learner
 def _train_py(overrides: list[str], cache_dir: str) -> tuple[float, dict]:
     with tempfile.TemporaryDirectory(prefix="fuzzytorch-run-") as out:
-        env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache_dir)
+        env = cache_env(cache_dir)
         start = time.perf_counter()
         subprocess.run([sys.executable, str(ROOT / "train.py"), *overrides, f"hydra.run.dir={out}"], env=env,
                        check=True, capture_output=True, text=True)
@@ -228,7 +234,7 @@ def section_comparison(args: argparse.Namespace, cache: dict) -> None:
           "yardstick's one learner × 1000 episodes")
     with tempfile.TemporaryDirectory(prefix="fuzzytorch-cache-") as cache_dir, \
             tempfile.TemporaryDirectory(prefix="fuzzytorch-comparison-") as out:
-        env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=cache_dir)
+        env = cache_env(cache_dir)
         start = time.perf_counter()
         proc = subprocess.run(["bash", str(ROOT / "scripts" / "comparison.sh"), out, f"train.episodes={episodes}"],
                               env=env, capture_output=True, text=True)

@@ -29,7 +29,7 @@ from fuzzytorch.agents import (
 )
 from fuzzytorch.nn import TSK
 from fuzzytorch.optim import Traces, td_lambda
-from fuzzytorch.training import Trainer
+from fuzzytorch.training import Trainer, compile_cache
 from fuzzytorch.training import engine as engine_module
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
 from fuzzytorch.training.engine import Engine, Packer, padded_lanes
@@ -119,16 +119,21 @@ def make_trainer(learners: int, case: int = 1, compile: bool = False, method=Non
     return Trainer(Config(game=game, train=train, eval=EvalConfig(every=2), learners=learners, **kwargs))
 
 
-def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -> tuple[Trainer, Trainer]:
+def compiles() -> int:
+    """Chunks compiled so far in this process: packages built or loaded (AOTInductor), graphs dynamo traced."""
     from torch._dynamo.utils import counters
 
+    return compile_cache.COUNTS["built"] + compile_cache.COUNTS["loaded"] + counters["stats"]["unique_graphs"]
+
+
+def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -> tuple[Trainer, Trainer]:
     eager = make_trainer(learners, case, False, method, episodes)
     compiled = make_trainer(learners, case, True, method, episodes)
     eager.train()
-    graphs = counters["stats"]["unique_graphs"]
+    graphs = compiles()
     compiled.train()
     assert not eager.engine.compiled and compiled.engine.compiled and compiled.engine.compile_seconds > 0
-    assert counters["stats"]["unique_graphs"] - graphs == 1  # compiled once: restarts and episode ends never recompile
+    assert compiles() - graphs == 1  # compiled once: restarts and episode ends never recompile
     return eager, compiled
 
 
@@ -234,15 +239,13 @@ def test_a_compiled_run_resumes_eagerly_exactly():
 def test_a_compiled_batch_is_its_single_learners_bit_for_bit():
     """Learner k of a compiled batch plays the single compiled run with seed + k, bit for bit: the compiled code
     runs on 16 learner lanes either way (the learners padded), so every lane goes through the same vector code."""
-    from torch._dynamo.utils import counters
-
     batch = make_trainer(3, compile=True, episodes=2)
     batch.train()
     single = Trainer(Config(game=batch.cfg.game, train=batch.cfg.train, eval=batch.cfg.eval, learners=1, seed=2))
-    graphs = counters["stats"]["unique_graphs"]
+    graphs = compiles()
     single.train()
     assert batch.engine.lanes == single.engine.lanes == 16
-    assert counters["stats"]["unique_graphs"] - graphs == 0  # one learner runs on the batch's compiled chunk
+    assert compiles() - graphs == 0  # one learner runs on the batch's compiled chunk
     assert_same_learner(batch, 2, single, 0)
 
 
@@ -278,14 +281,26 @@ def compiled_batch() -> Trainer:
 
 
 def test_the_last_learner_of_a_compiled_batch_of_four_is_the_compiled_run_of_its_seed(compiled_batch):
-    from torch._dynamo.utils import counters
-
     k = 3
     single = Trainer(dataclasses.replace(compiled_batch.cfg, learners=1, seed=k))
-    graphs = counters["stats"]["unique_graphs"]
+    graphs = compiles()
     single.train()
-    assert single.engine.compiled and counters["stats"]["unique_graphs"] == graphs  # the batch's compiled chunk
+    assert single.engine.compiled and compiles() == graphs  # the batch's compiled chunk
     assert_same_learner(compiled_batch, k, single)
+
+
+def test_a_chunk_loaded_from_the_compile_cache_plays_the_compiled_run_bit_for_bit(compiled_batch, monkeypatch):
+    """What a new process does: the package of this shape read back from the cache directory (nothing compiled)
+    plays what the chunk this process compiled played (tests/test_compile_cache.py does it across processes)."""
+    if compile_cache.cache_directory() is None:
+        pytest.skip(f"the compile cache is off ({compile_cache.ENV})")
+    monkeypatch.setattr(engine_module, "_SHARED", {})  # as in a new process
+    built, loaded = compile_cache.COUNTS["built"], compile_cache.COUNTS["loaded"]
+    again = make_trainer(4, compile=True, episodes=3)
+    again.train()
+    assert (compile_cache.COUNTS["built"], compile_cache.COUNTS["loaded"]) == (built, loaded + 1)
+    assert again.engine.compile_seconds < 5  # a load: no export, no C++ compiler (well under a second when quiet)
+    assert_same_run(compiled_batch, again)
 
 
 def test_a_paused_compiled_run_resumes_to_the_straight_one_bit_for_bit(compiled_batch):
@@ -349,9 +364,11 @@ def test_a_failed_compile_falls_back_to_eager_with_a_warning(caplog, monkeypatch
     eager = make_trainer(2, episodes=2)
     eager.train()
     fallback = make_trainer(2, episodes=2, compile=True)
+    monkeypatch.setattr(compile_cache, "compiled_chunk", broken)
     monkeypatch.setattr(engine_module.torch, "compile", lambda *a, **k: broken)
     with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
         fallback.train()
+    assert "the ahead-of-time compile failed (RuntimeError: no C++ compiler here)" in caplog.text
     assert "torch.compile failed" in caplog.text and "no C++ compiler here" in caplog.text
     assert not fallback.engine.compiled
     assert_same_training(eager, fallback, atol=0)

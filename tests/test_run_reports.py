@@ -13,7 +13,7 @@ import pytest
 import torch
 from conftest import compose, run_train_py
 
-from fuzzytorch.training import RunRefused, Trainer, run, to_config
+from fuzzytorch.training import RunRefused, Trainer, compile_cache, run, to_config
 from fuzzytorch.training.config import Config, TrainConfig, resume_config
 from fuzzytorch.training.memory import estimate_memory
 
@@ -38,18 +38,11 @@ def test_without_a_terminal_a_progress_line_every_n_episodes_replaces_the_bar(tm
 
 
 def test_the_compile_is_announced_before_it_starts_and_kept_out_of_the_learning_time(tmp_path, caplog, monkeypatch):
-    def slow_compile(function, **kwargs):  # stands in for torch.compile: the first call takes 1.5 s longer
-        calls = []
+    def slow_compile(function, args, key, options):  # stands in for the compile: 1.5 s, then the chunk eagerly
+        time.sleep(1.5)
+        return function
 
-        def compiled(*args):
-            if not calls:
-                time.sleep(1.5)
-            calls.append(1)
-            return function(*args)
-
-        return compiled
-
-    monkeypatch.setattr(torch, "compile", slow_compile)
+    monkeypatch.setattr(compile_cache, "compiled_chunk", slow_compile)
     caplog.set_level(logging.INFO, logger="fuzzytorch")
     start = time.perf_counter()
     results = run(compose(["train.episodes=2", *SMALL, "game.max_steps=50", "train.compile=true"]), tmp_path)

@@ -38,6 +38,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections import Counter
 from collections.abc import Callable, Hashable, Sequence
 from pathlib import Path
 
@@ -50,6 +51,7 @@ ENV = "FUZZYTORCH_COMPILE_CACHE"
 OFF = ("off", "0", "false", "no")
 MAX_PACKAGES = 64
 FORMAT = 1  # bumped when what a package holds or how it is called changes
+COUNTS: Counter[str] = Counter()  # packages "built" and "loaded" by this process
 
 
 class _Chunk(torch.nn.Module):
@@ -146,12 +148,18 @@ def _module_sources(names: Sequence[str]) -> str:
     modules.update(names)
     digest = hashlib.sha256()
     for name in sorted(modules):
-        file = getattr(sys.modules.get(name), "__file__", None)
-        digest.update(name.encode())
-        if file and os.path.isfile(file):
-            with open(file, "rb") as source:
-                digest.update(hashlib.sha256(source.read()).digest())
+        digest.update(f"{name}:{_source_digest(name, getattr(sys.modules.get(name), '__file__', None))}".encode())
     return digest.hexdigest()
+
+
+@functools.cache
+def _source_digest(name: str, file: str | None) -> str:
+    """The hash of module ``name``'s source, read once a process: the code this process runs, even when the file
+    is edited while it runs."""
+    if not file or not os.path.isfile(file):
+        return ""
+    with open(file, "rb") as source:
+        return hashlib.sha256(source.read()).hexdigest()
 
 
 def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object], options: dict) -> str:
@@ -178,6 +186,7 @@ def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key:
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as build:
         package = Path(build) / "chunk.pt2"
         _build(function, args, package, options)
+        COUNTS["built"] += 1
         if directory is None:
             return _open(package, len(args))
         target = directory / f"{key}.pt2"
@@ -192,6 +201,7 @@ def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key:
     loaded = _load(directory, key, len(args))
     if loaded is None:
         raise RuntimeError(f"the package just compiled into {directory} did not load")
+    COUNTS["loaded"] -= 1  # (the package this process built)
     return loaded
 
 
@@ -228,6 +238,7 @@ def _load(directory: Path, key: str, inputs: int) -> Callable[..., Tensor] | Non
         if _sha256(package) != record.get("sha256"):
             raise ValueError("its checksum does not match (a corrupt or changed file)")
         loaded = _open(package, inputs)
+        COUNTS["loaded"] += 1
         os.utime(package)  # recently used: pruned last
         return loaded
     except Exception as error:  # any bad package is compiled again

@@ -25,10 +25,14 @@ episode as after a single tick.
 
 **Compile once.**  Engines of one process with the same ``share`` key (the trainer's: the configuration without the
 seed, the learner count and the budget) and the same lanes call one compiled chunk: a batch and its single runs, a
-paused run and its resume, a sweep over seeds compile once.  Across processes the compiled graph is cached on disk
-(torch's FX graph cache, with ``while_loop`` marked cacheable: the loop's body is part of the key, see
-:func:`_cacheable_while_loop`), so a second run of the same shape skips inductor's code generation (not dynamo's
-tracing).
+paused run and its resume, a sweep over seeds compile once.  Across processes the chunk is compiled ahead of time:
+``torch.export`` and AOTInductor make a package of it, kept in a private cache directory and loaded by the next
+process of the same key in a few hundredths of a second, with no tracing (:mod:`~fuzzytorch.training.compile_cache`:
+where, the key, a bad package; ``FUZZYTORCH_COMPILE_CACHE=off`` keeps nothing).  Cached or not, every compiled chunk
+is such a package, so a warm start plays the fresh compile's numbers bit for bit.  Where the export fails (an agent
+that calls ``torch.func`` inside the tick) the chunk is compiled by ``torch.compile`` instead (a warning), whose
+graph torch's FX graph cache keeps (``while_loop`` marked cacheable, :func:`_cacheable_while_loop`): a second
+process skips inductor's code generation, not dynamo's tracing.  ``FUZZYTORCH_AOT=off`` asks for that way.
 """
 
 from __future__ import annotations

@@ -1,0 +1,136 @@
+"""The compile cache: where packages live (a private directory, never through a link), what their key holds, a bad
+package compiled again, and a warm start that plays the fresh compile's numbers bit for bit."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import stat
+
+import pytest
+import torch
+from conftest import read_results, run_train_py
+
+from fuzzytorch.training import compile_cache
+
+
+@pytest.fixture
+def cache_env(tmp_path, monkeypatch):
+    def point(path):
+        monkeypatch.setenv(compile_cache.ENV, str(path))
+        return path
+
+    return point
+
+
+def test_the_cache_directory_is_created_private(tmp_path, cache_env):
+    path = cache_env(tmp_path / "a" / "b")
+    assert compile_cache.cache_directory() == path
+    for part in (tmp_path / "a", path):
+        assert stat.S_IMODE(os.lstat(part).st_mode) == 0o700
+
+
+@pytest.mark.parametrize("setting", ["off", "0", "False", "no"])
+def test_the_cache_is_turned_off_by_its_variable(setting, monkeypatch):
+    monkeypatch.setenv(compile_cache.ENV, setting)
+    assert compile_cache.cache_directory() is None
+
+
+def test_a_symlinked_cache_directory_is_refused_and_nothing_is_written_through_it(tmp_path, cache_env, caplog):
+    real = tmp_path / "elsewhere"
+    real.mkdir(mode=0o700)
+    (tmp_path / "link").symlink_to(real)
+    cache_env(tmp_path / "link")
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        assert compile_cache.cache_directory() is None
+    assert "is a symbolic link" in caplog.text and f"{compile_cache.ENV}=off" in caplog.text
+    assert list(real.iterdir()) == []
+
+
+@pytest.mark.parametrize("mode", [0o770, 0o707])
+def test_a_cache_directory_others_can_write_is_refused(tmp_path, cache_env, caplog, mode):
+    path = cache_env(tmp_path / "shared")
+    path.mkdir()
+    os.chmod(path, mode)
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        assert compile_cache.cache_directory() is None
+    assert "writable by other users" in caplog.text
+
+
+def test_a_file_where_the_cache_directory_should_be_is_refused(tmp_path, cache_env):
+    path = cache_env(tmp_path / "file")
+    path.write_text("not a directory")
+    assert compile_cache.cache_directory() is None
+
+
+def test_the_key_names_the_configuration_the_inputs_and_the_options():
+    x = torch.zeros(3, 16, dtype=torch.float64)
+    key = compile_cache.cache_key("cfg", [x], [], {"a": 1})
+    assert key == compile_cache.cache_key("cfg", [x.clone()], [], {"a": 1})  # values never enter: the seed neither
+    others = {compile_cache.cache_key("other cfg", [x], [], {"a": 1}),
+              compile_cache.cache_key("cfg", [torch.zeros(3, 32, dtype=torch.float64)], [], {"a": 1}),
+              compile_cache.cache_key("cfg", [x.float()], [], {"a": 1}),
+              compile_cache.cache_key("cfg", [x.t().contiguous().t()], [], {"a": 1}),  # other strides
+              compile_cache.cache_key("cfg", [x], [], {"a": 2})}
+    assert key not in others and len(others) == 5
+
+
+@pytest.mark.parametrize("damage", ["garbage", "checksum", "other key", "link"])
+def test_a_bad_package_is_reported_removed_and_compiled_again(tmp_path, cache_env, caplog, damage):
+    directory = cache_env(tmp_path / "cache")
+    directory.mkdir(mode=0o700)
+    key = "f" * 40
+    package, meta = directory / f"{key}.pt2", directory / f"{key}.json"
+    if damage == "link":
+        (tmp_path / "planted.pt2").write_bytes(b"PK")
+        package.symlink_to(tmp_path / "planted.pt2")
+    else:
+        package.write_bytes(b"not a package")
+    digest = compile_cache._sha256(package) if damage == "garbage" else "0" * 64
+    meta.write_text(json.dumps({"key": "e" * 40 if damage == "other key" else key, "sha256": digest, "inputs": 2}))
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        assert compile_cache._load(directory, key, 2) is None
+    assert f"the compiled chunk {key}" in caplog.text and "compiling it again" in caplog.text
+    assert not os.path.lexists(package) and not meta.exists()
+    assert (tmp_path / "planted.pt2").exists() or damage != "link"  # a link is removed, never what it points to
+
+
+@pytest.mark.slow
+def test_a_warm_start_is_the_fresh_compile_bit_for_bit(tmp_path, monkeypatch):
+    """Two processes of `python train.py`: the first compiles and keeps the package, the second loads it in well
+    under a second and plays the same run (every checkpoint tensor equal; only the times and torch's own global
+    generator, which no tick reads, differ)."""
+    monkeypatch.setenv(compile_cache.ENV, str(tmp_path / "cache"))
+    overrides = ["learners=2", "train.episodes=3", "game.max_steps=150", "train.progress=false",
+                 "train.compile=true"]
+    for name in ("fresh", "warm"):
+        proc = run_train_py([*overrides, f"hydra.run.dir={tmp_path / name}"], cwd=tmp_path, timeout=900)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    fresh, warm = read_results(tmp_path / "fresh"), read_results(tmp_path / "warm")
+    assert fresh["engine"] == warm["engine"] == "compiled"
+    assert warm["compile_time_s"] < 1.0 < fresh["compile_time_s"]
+    assert len(list((tmp_path / "cache").glob("*.pt2"))) == 1
+    a, b = (torch.load(tmp_path / name / "last.pt", weights_only=True)["trainer"] for name in ("fresh", "warm"))
+    compared = 0
+
+    def same(x, y, where):
+        nonlocal compared
+        if where in ("/time", "/rng/torch"):
+            return
+        if isinstance(x, dict):
+            assert x.keys() == y.keys(), where
+            for k in x:
+                same(x[k], y[k], f"{where}/{k}")
+        elif isinstance(x, (list, tuple)):
+            assert len(x) == len(y), where
+            for i, (u, v) in enumerate(zip(x, y, strict=True)):
+                same(u, v, f"{where}[{i}]")
+        elif isinstance(x, torch.Tensor):
+            assert torch.equal(x, y), where
+            compared += 1
+        else:
+            assert x == y, where
+
+    same(a, b, "")
+    assert compared > 20
