@@ -76,24 +76,27 @@ def test_the_key_names_the_configuration_the_inputs_and_the_options():
     assert key not in others and len(others) == 5
 
 
-@pytest.mark.parametrize("damage", ["garbage", "checksum", "other key", "link"])
+@pytest.mark.parametrize("damage", ["garbage", "checksum", "other key", "link", "path in the record"])
 def test_a_bad_package_is_reported_removed_and_compiled_again(tmp_path, cache_env, caplog, damage):
     directory = cache_env(tmp_path / "cache")
     directory.mkdir(mode=0o700)
     key = "f" * 40
-    package, meta = directory / f"{key}.pt2", directory / f"{key}.json"
+    name = f"{key}.{'0' * 16}.pt2"
+    package, meta = directory / name, directory / f"{key}.json"
+    planted = tmp_path / "planted.pt2"
+    planted.write_bytes(b"PK")
     if damage == "link":
-        (tmp_path / "planted.pt2").write_bytes(b"PK")
-        package.symlink_to(tmp_path / "planted.pt2")
+        package.symlink_to(planted)
     else:
         package.write_bytes(b"not a package")
     digest = compile_cache._sha256(package) if damage == "garbage" else "0" * 64
-    meta.write_text(json.dumps({"key": "e" * 40 if damage == "other key" else key, "sha256": digest, "inputs": 2}))
+    meta.write_text(json.dumps({"key": "e" * 40 if damage == "other key" else key, "sha256": digest, "inputs": 2,
+                                "package": "../planted.pt2" if damage == "path in the record" else name}))
     with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
         assert compile_cache._load(directory, key, 2) is None
     assert f"the compiled chunk {key}" in caplog.text and "compiling it again" in caplog.text
-    assert not os.path.lexists(package) and not meta.exists()
-    assert (tmp_path / "planted.pt2").exists() or damage != "link"  # a link is removed, never what it points to
+    assert not meta.exists() and planted.read_bytes() == b"PK"  # a link is removed, never what it points to
+    assert not os.path.lexists(package) or damage == "path in the record"
 
 
 @pytest.mark.slow
@@ -110,7 +113,7 @@ def test_a_warm_start_is_the_fresh_compile_bit_for_bit(tmp_path, monkeypatch):
     fresh, warm = read_results(tmp_path / "fresh"), read_results(tmp_path / "warm")
     assert fresh["engine"] == warm["engine"] == "compiled"
     assert warm["compile_time_s"] < 1.0 < fresh["compile_time_s"]
-    assert len(list((tmp_path / "cache").glob("*.pt2"))) == 1
+    assert len(list((tmp_path / "cache").glob("*.pt2"))) == len(list((tmp_path / "cache").glob("*.json"))) == 1
     a, b = (torch.load(tmp_path / name / "last.pt", weights_only=True)["trainer"] for name in ("fresh", "warm"))
     compared = 0
 

@@ -123,7 +123,8 @@ def compiles() -> int:
     """Chunks compiled so far in this process: packages built or loaded (AOTInductor), graphs dynamo traced."""
     from torch._dynamo.utils import counters
 
-    return compile_cache.COUNTS["built"] + compile_cache.COUNTS["loaded"] + counters["stats"]["unique_graphs"]
+    counts = compile_cache.COUNTS
+    return counts["built"] + counts["loaded"] + counters["stats"]["unique_graphs"] - counts["export graphs"]
 
 
 def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -> tuple[Trainer, Trainer]:
@@ -364,6 +365,7 @@ def test_a_failed_compile_falls_back_to_eager_with_a_warning(caplog, monkeypatch
     eager = make_trainer(2, episodes=2)
     eager.train()
     fallback = make_trainer(2, episodes=2, compile=True)
+    monkeypatch.setattr(engine_module, "_SHARED", {})  # (this process compiled the chunk of this shape already)
     monkeypatch.setattr(compile_cache, "compiled_chunk", broken)
     monkeypatch.setattr(engine_module.torch, "compile", lambda *a, **k: broken)
     with caplog.at_level(logging.WARNING, logger="fuzzytorch"):

@@ -11,10 +11,10 @@ so a warm start and a fresh compile run the same shared library: the same number
 compiles into a temporary directory), else ``$XDG_CACHE_HOME/fuzzytorch/compiled`` (``~/.cache/...``).  The directory
 is created ``0o700``; one that is a symbolic link, not owned by this user or writable by others is refused (a
 warning, and the chunk compiles into a temporary directory): nothing is ever read from or written through a path
-someone else could have planted.  A package is written into a fresh temporary directory inside it and renamed into
-place (atomic), with a small ``.json`` beside it that holds its SHA-256; one whose checksum, key or call spec does
-not match, or that fails to load, is compiled again, with a warning.  At most :data:`MAX_PACKAGES` are kept (the
-least recently used go first).
+someone else could have planted.  A package is built in a fresh temporary directory inside it, renamed into place
+under a name of its own SHA-256 (atomic), and then named by the key's record (``<key>.json``, written the same way,
+holding that checksum); a package whose record, checksum or call spec does not match, or that fails to load, is
+compiled again, with a warning.  At most :data:`MAX_PACKAGES` keys are kept (the least recently used go first).
 
 **The key** (:func:`cache_key`) is everything that decides the compiled code: the engine's ``share`` key (the
 configuration without seed, learner count and budget; the thread count; the game and agent classes), the dtype,
@@ -32,6 +32,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
 import stat
 import sys
@@ -51,7 +52,7 @@ ENV = "FUZZYTORCH_COMPILE_CACHE"
 OFF = ("off", "0", "false", "no")
 MAX_PACKAGES = 64
 FORMAT = 1  # bumped when what a package holds or how it is called changes
-COUNTS: Counter[str] = Counter()  # packages "built" and "loaded" by this process
+COUNTS: Counter[str] = Counter()  # packages "built" and "loaded" by this process; dynamo's "export graphs"
 
 
 class _Chunk(torch.nn.Module):
@@ -176,8 +177,8 @@ def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object]
 def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key: str | None,
                    options: dict) -> Callable[..., Tensor]:
     """``function`` compiled for ``args`` (it returns one tensor and may write into its inputs): the package of
-    ``key`` when the cache holds a good one, else exported, compiled, kept (when ``key`` and a cache directory are
-    given) and loaded.  Raises what the export or the compile raise."""
+    ``key`` when the cache holds a good one, else exported, compiled, loaded and kept (when ``key`` and a cache
+    directory are given).  Raises what the export or the compile raise."""
     directory = cache_directory() if key is not None else None
     if directory is not None:
         loaded = _load(directory, key, len(args))
@@ -187,25 +188,39 @@ def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key:
         package = Path(build) / "chunk.pt2"
         _build(function, args, package, options)
         COUNTS["built"] += 1
-        if directory is None:
-            return _open(package, len(args))
-        target = directory / f"{key}.pt2"
-        digest = _sha256(package)
-        os.replace(package, target)  # a rename: never writes through a link planted at the target
-        meta = directory / f".{key}.json.tmp"
-        with open(os.open(meta, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600),
-                  "w", encoding="utf-8") as file:
-            json.dump({"key": key, "sha256": digest, "inputs": len(args), "torch": torch.__version__}, file)
-        os.replace(meta, directory / f"{key}.json")
-    _prune(directory)
-    loaded = _load(directory, key, len(args))
-    if loaded is None:
-        raise RuntimeError(f"the package just compiled into {directory} did not load")
-    COUNTS["loaded"] -= 1  # (the package this process built)
+        loaded = _open(package, len(args))  # this process's own build, whatever another one writes meanwhile
+        if directory is not None:
+            _keep(directory, key, package, len(args))
     return loaded
 
 
+def _keep(directory: Path, key: str, package: Path, inputs: int) -> None:
+    """Move ``package`` into ``directory`` under a name of its own content, then point ``key``'s record at it:
+    two processes that compile one key at once leave a record and a package that match."""
+    digest = _sha256(package)
+    name = f"{key}.{digest[:16]}.pt2"
+    os.replace(package, directory / name)  # a rename: never writes through a link planted at the target
+    meta = directory / f".{key}.{os.getpid()}.json.tmp"
+    with open(os.open(meta, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600), "w",
+              encoding="utf-8") as file:
+        json.dump({"key": key, "package": name, "sha256": digest, "inputs": inputs, "torch": torch.__version__},
+                  file)
+    os.replace(meta, directory / f"{key}.json")
+    _prune(directory)
+
+
 def _build(function: Callable[..., Tensor], args: Sequence[Tensor], package: Path, options: dict) -> None:
+    from torch._dynamo.utils import counters
+
+    graphs = counters["stats"]["unique_graphs"]
+    try:
+        _export_and_compile(function, args, package, options)
+    finally:  # (the export traces ``while_loop`` through dynamo: graphs that are no compile of their own)
+        COUNTS["export graphs"] += counters["stats"]["unique_graphs"] - graphs
+
+
+def _export_and_compile(function: Callable[..., Tensor], args: Sequence[Tensor], package: Path,
+                        options: dict) -> None:
     import torch._inductor
 
     start = time.perf_counter()
@@ -223,29 +238,33 @@ def _build(function: Callable[..., Tensor], args: Sequence[Tensor], package: Pat
 
 def _load(directory: Path, key: str, inputs: int) -> Callable[..., Tensor] | None:
     """The package of ``key`` in ``directory``, loaded, or None (none there; a bad one is reported and removed)."""
-    package, meta = directory / f"{key}.pt2", directory / f"{key}.json"
-    if not os.path.lexists(package) and not os.path.lexists(meta):
+    meta = directory / f"{key}.json"
+    if not os.path.lexists(meta):
         return None
+    package = None
     try:
-        for path in (package, meta):
-            info = os.lstat(path)
-            if not stat.S_ISREG(info.st_mode) or (hasattr(os, "getuid") and info.st_uid != os.getuid()):
-                raise OSError(f"{path.name} is not a plain file of this user")
         with open(os.open(meta, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)), encoding="utf-8") as file:
             record = json.load(file)
+        name = record.get("package") if isinstance(record, dict) else None
+        if not isinstance(name, str) or not re.fullmatch(rf"{key}\.[0-9a-f]{{16}}\.pt2", name):
+            raise ValueError("its record names no package of this key")
+        package = directory / name
+        info = os.lstat(package)
+        if not stat.S_ISREG(info.st_mode) or (hasattr(os, "getuid") and info.st_uid != os.getuid()):
+            raise OSError(f"{name} is not a plain file of this user")
         if record.get("key") != key or record.get("inputs") != inputs:
             raise ValueError("its record names another chunk")
         if _sha256(package) != record.get("sha256"):
             raise ValueError("its checksum does not match (a corrupt or changed file)")
         loaded = _open(package, inputs)
         COUNTS["loaded"] += 1
-        os.utime(package)  # recently used: pruned last
+        os.utime(meta)  # recently used: pruned last
         return loaded
     except Exception as error:  # any bad package is compiled again
         log.warning("engine: the compiled chunk %s in %s cannot be used (%s: %s); compiling it again", key,
                     directory, type(error).__name__, error)
-        for path in (package, meta):
-            with contextlib.suppress(OSError):
+        for path in (meta, package):
+            with contextlib.suppress(OSError, TypeError):
                 os.unlink(path)
         return None
 
@@ -268,14 +287,23 @@ def _open(package: Path, inputs: int) -> Callable[..., Tensor]:
     return chunk
 
 
-def _prune(directory: Path) -> None:
-    """Keep the :data:`MAX_PACKAGES` most recently used packages."""
-    packages = sorted((p for p in directory.glob("*.pt2") if p.is_file() and not p.is_symlink()),
-                      key=lambda p: p.stat().st_mtime, reverse=True)
-    for old in packages[MAX_PACKAGES:]:
-        for path in (old, old.with_suffix(".json")):
-            with contextlib.suppress(OSError):
-                path.unlink()
+def _prune(directory: Path, orphan_age: float = 600.0) -> None:
+    """Keep the records of the :data:`MAX_PACKAGES` most recently used keys and their packages; remove a package
+    no record names once it is ``orphan_age`` seconds old (another process may be about to name it)."""
+    records = sorted((p for p in directory.glob("*.json") if p.is_file() and not p.is_symlink()),
+                     key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in records[MAX_PACKAGES:]:
+        with contextlib.suppress(OSError):
+            old.unlink()
+    named = set()
+    for record in records[:MAX_PACKAGES]:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            named.add(json.loads(record.read_text(encoding="utf-8")).get("package"))
+    now = time.time()
+    for package in directory.glob("*.pt2"):
+        with contextlib.suppress(OSError):
+            if package.name not in named and now - package.lstat().st_mtime > orphan_age:
+                package.unlink()
 
 
 def _sha256(path: Path) -> str:
