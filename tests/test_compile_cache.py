@@ -58,6 +58,18 @@ def test_a_cache_directory_others_can_write_is_refused(tmp_path, cache_env, capl
     assert "writable by other users" in caplog.text
 
 
+def test_a_cache_directory_inside_a_directory_anyone_can_write_is_refused(tmp_path, cache_env, caplog):
+    open_to_all = tmp_path / "open"
+    open_to_all.mkdir()
+    os.chmod(open_to_all, 0o777)  # (no sticky bit: anyone could swap the cache directory for their own)
+    cache_env(open_to_all / "cache")
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        assert compile_cache.cache_directory() is None
+    assert "writable by every user" in caplog.text
+    os.chmod(open_to_all, 0o1777)  # sticky, as /tmp: only the owner may move an entry
+    assert compile_cache.cache_directory() == open_to_all / "cache"
+
+
 def test_a_file_where_the_cache_directory_should_be_is_refused(tmp_path, cache_env):
     path = cache_env(tmp_path / "file")
     path.write_text("not a directory")

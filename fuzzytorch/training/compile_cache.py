@@ -101,6 +101,12 @@ def _make_private(path: Path) -> None:
         except FileExistsError:
             pass
     _check_private(path)
+    for parent in path.parents:  # nobody else may move the directory away or swap it for a link of theirs
+        info = os.stat(parent)
+        if hasattr(os, "getuid") and info.st_uid not in (0, os.getuid()):
+            raise OSError(f"{parent} belongs to another user")
+        if info.st_mode & stat.S_IWOTH and not info.st_mode & stat.S_ISVTX:
+            raise OSError(f"{parent} is writable by every user")
 
 
 def _check_private(path: Path) -> None:
