@@ -189,6 +189,7 @@ def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key:
     if directory is not None:
         loaded = _load(directory, key, len(args))
         if loaded is not None:
+            log.info("engine: loaded the compiled chunk %s from %s", key, directory)
             return loaded
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as build:
         package = Path(build) / "chunk.pt2"
