@@ -297,6 +297,8 @@ class Engine:
 
     def _just_in_time(self) -> Callable[..., Tensor]:
         """The chunk under ``torch.compile`` (dynamo traces it in every process; inductor's code is cached)."""
+        # (Turning vectorisation off for one learner would compile and tick ~20 % faster, but inductor 2.13 then
+        # builds later vectorised graphs of the same process against the wrong headers: left on.)
         return torch.compile(_own_code(self._chunk), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
 
     @torch.no_grad()
