@@ -111,6 +111,32 @@ def test_a_bad_package_is_reported_removed_and_compiled_again(tmp_path, cache_en
     assert not os.path.lexists(package) or damage == "path in the record"
 
 
+def test_pruning_keeps_the_recent_keys_and_removes_what_a_killed_process_left(tmp_path, monkeypatch):
+    directory = tmp_path / "cache"
+    directory.mkdir(mode=0o700)
+    monkeypatch.setattr(compile_cache, "MAX_PACKAGES", 2)
+    old = 1_000_000_000
+    for i in range(3):
+        name = f"{i:040x}.{'0' * 16}.pt2"
+        (directory / name).write_bytes(b"x")
+        os.utime(directory / name, (old, old))  # (a package no record names is removed once 10 min old)
+        (directory / f"{i:040x}.json").write_text(json.dumps({"package": name}))
+        os.utime(directory / f"{i:040x}.json", (old + i, old + i))  # key 0 the least recently used
+    (directory / f"{'a' * 40}.{'1' * 16}.pt2").write_bytes(b"orphan")
+    (directory / ".build-x").mkdir()
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "keep").write_text("kept")
+    (directory / ".build-link").symlink_to(outside)
+    for path in (directory / f"{'a' * 40}.{'1' * 16}.pt2", directory / ".build-x"):
+        os.utime(path, (old, old))
+    os.utime(directory / ".build-link", (old, old), follow_symlinks=False)
+    compile_cache._prune(directory)
+    assert sorted(p.name for p in directory.iterdir()) == sorted(
+        [f"{i:040x}.json" for i in (1, 2)] + [f"{i:040x}.{'0' * 16}.pt2" for i in (1, 2)])
+    assert (outside / "keep").read_text() == "kept"  # a link is removed, never followed
+
+
 @pytest.mark.slow
 def test_a_warm_start_is_the_fresh_compile_bit_for_bit(tmp_path, monkeypatch):
     """Two processes of `python train.py`: the first compiles and keeps the package, the second loads it in well

@@ -311,6 +311,13 @@ def _prune(directory: Path, orphan_age: float = 600.0) -> None:
         with contextlib.suppress(OSError):
             if package.name not in named and now - package.lstat().st_mtime > orphan_age:
                 package.unlink()
+    for left in (*directory.glob(".build-*"), *directory.glob(".*.json.tmp")):  # what a killed process left
+        with contextlib.suppress(OSError):
+            if now - left.lstat().st_mtime > 6 * orphan_age:
+                if left.is_dir() and not left.is_symlink():
+                    shutil.rmtree(left)
+                else:
+                    left.unlink()
 
 
 def _sha256(path: Path) -> str:
