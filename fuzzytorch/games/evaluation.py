@@ -1,4 +1,9 @@
-"""Greedy evaluation: play whole games for a batch of evader starts and read off the capture times."""
+"""Greedy evaluation: whole games of any game of the protocol played to their ends, all in one batch.
+
+:func:`greedy_step` is the one tick of the greedy games: every evaluation of the package (the two-car capture times
+below, the trainer's selection games and final evaluation, the multi-pursuer game's captures) plays it, eagerly
+through :func:`play_games` or compiled by :class:`fuzzytorch.training.greedy.GreedyGames`.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +13,79 @@ from typing import Any, NamedTuple
 import torch
 from torch import Tensor
 
-from fuzzytorch.games.core import GameState, PursuitEvasion, select_state
+from fuzzytorch.games.core import GameState, PursuitEvasion
+from fuzzytorch.games.protocol import select
+from fuzzytorch.games.two_cars import TwoCarGame
 
 Policy = Callable[[Tensor], Tensor]
+
+
+class Played(NamedTuple):
+    """Games played to their ends (what :func:`play_games` returns and :func:`greedy_step` carries), every tensor of
+    the games' batch shape ``(*B)``: the final state (a game holds still once ended), each role's return (the sum of
+    its rewards until the end), whether each game ended by termination (a capture) and by truncation (both can
+    hold), and the ticks each game played."""
+
+    state: Any
+    returns: dict[str, Tensor]
+    terminated: Tensor
+    truncated: Tensor
+    length: Tensor
+
+    @property
+    def done(self) -> Tensor:
+        return self.terminated | self.truncated
+
+
+def start_games(game: Any, state: Any) -> Played:
+    """The carry of :func:`greedy_step` before the first tick: ``state`` (a game's state of batch ``(*B)``), nothing
+    returned yet (in the observations' dtype), nothing ended."""
+    obs = game.observe(state)
+    first = obs[game.roles[0]]
+    batch = first.shape[:-1]
+    returns = {role: torch.zeros(batch, dtype=first.dtype, device=first.device) for role in game.roles}
+    flags = torch.zeros(batch, dtype=torch.bool, device=first.device)
+    return Played(state, returns, flags, flags.clone(), torch.zeros(batch, dtype=torch.int64, device=first.device))
+
+
+def greedy_step(game: Any, players: dict[str, Policy], shape: tuple[int, ...], played: Played) -> Played:
+    """One tick of every game that has not ended; ended games hold still.
+
+    ``players`` maps every role to a policy of observations ``(*shape, n) -> actions (*shape, …)`` (a learner's
+    greedy policy ``(L, S, n) -> (L, S)``, a strategy of any batch shape); the games' batch ``(*B)`` is ``shape``
+    or its flattening (``game.reset`` of ``L · S`` keys)."""
+    state, returns, terminated, truncated, length = played
+    done = terminated | truncated
+    obs = game.observe(state)
+    actions = {}
+    for role in game.roles:
+        o = obs[role]
+        action = players[role](o.reshape(*shape, o.shape[-1]))
+        actions[role] = action.reshape(o.shape[:-1] + action.shape[len(shape):])
+    result = game.step(state, actions)
+    live = ~done
+    returns = {role: total + torch.where(live, result.reward[role].to(total.dtype), torch.zeros_like(total))
+               for role, total in returns.items()}
+    return Played(select(done, state, result.state), returns, terminated | (live & result.terminated),
+                  truncated | (live & result.truncated), length + live.to(length.dtype))
+
+
+def play_games(game: Any, state: Any, players: dict[str, Policy], shape: tuple[int, ...], max_steps: int,
+               record: Callable[[Any], None] | None = None) -> Played:
+    """Plays the games of ``state`` greedily (:func:`greedy_step`, under ``torch.no_grad()``) until every one has
+    ended or ``max_steps`` ticks have passed, eagerly; ``record(state)`` is called with the start and after each
+    tick (paths)."""
+    played = start_games(game, state)
+    if record is not None:
+        record(played.state)
+    with torch.no_grad():
+        for _ in range(max_steps):
+            played = greedy_step(game, players, shape, played)
+            if record is not None:
+                record(played.state)
+            if bool(played.done.all()):
+                break
+    return played
 
 
 class Paths(NamedTuple):
@@ -69,23 +144,12 @@ def capture_times(
             raise ValueError(f"learners must be >= 1, got {learners}")
         starts = starts.expand(learners, *starts.shape)
 
-    state = game.initial_state(starts)
-    done = torch.zeros_like(state.steps, dtype=torch.bool)
-    capture_step = torch.full_like(state.steps, -1)
-    positions = [_positions(state)] if return_paths else []
-    with torch.no_grad():
-        for _ in range(game.max_steps):
-            obs_p, obs_e = game.observe_both(state)
-            result = game.step(state, pursuer_policy(obs_p), evader_policy(obs_e))
-            captured = result.terminated & ~done
-            capture_step = torch.where(captured, result.state.steps, capture_step)
-            state = select_state(done, state, result.state)  # finished games hold still
-            done = done | result.terminated | result.truncated
-            if return_paths:
-                positions.append(_positions(state))
-            if bool(done.all()):
-                break
-
+    positions: list[tuple[Tensor, Tensor]] = []
+    two_cars = TwoCarGame(game, starts=((0.0, 0.0),), dtype=dtype)  # (the rules under the protocol)
+    players = {"pursuer": pursuer_policy, "evader": evader_policy}
+    played = play_games(two_cars, game.initial_state(starts), players, tuple(starts.shape[:-1]), game.max_steps,
+                        (lambda state: positions.append(_positions(state))) if return_paths else None)
+    capture_step = torch.where(played.terminated, played.length, torch.full_like(played.length, -1))
     times = _to_seconds(capture_step.tolist(), game.time_step)
     if not return_paths:
         return times

@@ -33,7 +33,8 @@ from torch import Tensor
 from fuzzytorch import rng
 from fuzzytorch._checks import check_choice, check_range
 from fuzzytorch.games.core import wrap_angle
-from fuzzytorch.games.protocol import Box, StepResult, select
+from fuzzytorch.games.evaluation import Played, play_games
+from fuzzytorch.games.protocol import Box, StepResult
 
 # The starts of the definition (three pursuers, the evader at the origin heading 0.4 rad, every pursuer heading 0).
 MATLAB_PURSUERS = ((-5.0, 5.0), (10.0, 10.0), (0.0, -5.0))
@@ -318,23 +319,19 @@ def play(game: MultiPursuerGame, players: dict, keys: Tensor, learners: int, pat
     """
     L, S = learners, keys.shape[0]
     state = game.reset(keys.repeat(L), torch.zeros(L * S, dtype=torch.int64, device=keys.device))
-    done = torch.zeros(L * S, dtype=torch.bool, device=keys.device)
-    captured, escaped = done.clone(), done.clone()
-    trail = [_positions(state)] if paths else []
-    for _ in range(game.max_steps):
-        obs = game.observe(state)
-        actions = {role: players[role](o.reshape(L, S, -1)).reshape(L * S) for role, o in obs.items()}
-        result = game.step(state, actions)
-        captured |= ~done & result.terminated
-        escaped |= ~done & result.truncated & game.escaped(result.state)
-        state = select(done, state, result.state)  # finished games hold still
-        done = done | result.terminated | result.truncated
-        if paths:
-            trail.append(_positions(state))
-        if bool(done.all()):
-            break
-    time = torch.where(captured, state.steps.to(game.dtype) * game.time_step, torch.nan)
-    path = torch.stack(trail, -3).reshape(L, S, len(trail), game.pursuers + 1, 2) if paths else None
+    trail: list[Tensor] = []
+    played = play_games(game, state, players, (L, S), game.max_steps, trail.append if paths else None)
+    path = (torch.stack([_positions(s) for s in trail], -3).reshape(L, S, len(trail), game.pursuers + 1, 2)
+            if paths else None)
+    return plays(game, played, L, S, path)
+
+
+def plays(game: MultiPursuerGame, played: Played, learners: int, starts: int, path: Tensor | None = None) -> Plays:
+    """:class:`Plays` of ``learners × starts`` games played to their ends (:class:`Played`, of batch ``(L · S)`` or
+    ``(L, S)``)."""
+    L, S = learners, starts
+    escaped = played.truncated & game.escaped(played.state)
+    time = torch.where(played.terminated, played.state.steps.to(game.dtype) * game.time_step, torch.nan)
     return Plays(time.reshape(L, S), escaped.reshape(L, S), path)
 
 

@@ -26,6 +26,7 @@ from fuzzytorch.agents.classical import ClassicalAgent
 from fuzzytorch.games.protocol import Box, select
 from fuzzytorch.training.config import Config
 from fuzzytorch.training.engine import Engine, on_lanes, padded_lanes, write_into
+from fuzzytorch.training.greedy import GreedyGames, GreedyPolicy
 from fuzzytorch.training.scoring import default_select_positions, selection_scores, training_starts
 from fuzzytorch.training.tick import Tick, TickState
 from fuzzytorch.training.trainer_state import Divergence, load_trainer_state, trainer_state_dict
@@ -144,6 +145,11 @@ class Trainer:
         self.return_role = self.learning[0] if self.learning else self.roles[0]
         self.tick_function = Tick(self.game, self.agents, return_role=self.return_role)
         self.engine = self._engine()
+        # the selection games and the final evaluation: learners x starts in one batch, compiled as the ticks are
+        self.greedy = GreedyGames(L, self.engine_name == "compiled" and bool(self.learning),
+                                  lambda lanes: self._tick_for(lanes).agents)
+        if hasattr(self.scoring, "games"):
+            self.scoring.games = self.greedy
         for role in self.learning:
             self._begin_episodes(role, torch.ones(L, dtype=torch.bool, device=self.device))
 
@@ -244,8 +250,8 @@ class Trainer:
 
         Returns bool ``(L,)`` masks: episodes that ended, ended by capture, learners that diverged.
         """
-        start, eval_before = time.perf_counter(), self.eval_time
-        compile_before = self.engine.compile_seconds
+        start, eval_before, compile_before = time.perf_counter(), self.eval_time, self.compile_time
+        engine_before = self.engine.compile_seconds
         if ticks is None:
             result = self.engine.run(self.tick_state(), self.running)  # updates the tensors in place
             ended, captured, bad = result.ended, result.captured, result.bad
@@ -255,10 +261,9 @@ class Trainer:
             self._freeze(bad)
         if bool(ended.any()):
             self._end_episodes(ended & ~bad, captured)
-        compiled = self.engine.compile_seconds - compile_before
-        self.compile_time += compiled
-        # evaluation and compile excluded: learning time is the time spent playing and learning
-        self.learning_time += time.perf_counter() - start - (self.eval_time - eval_before) - compiled
+        self.compile_time += self.engine.compile_seconds - engine_before  # (the greedy games' compiles: added there)
+        self.learning_time += (time.perf_counter() - start - (self.eval_time - eval_before)
+                               - (self.compile_time - compile_before))
         return ended, captured, bad
 
     def tick_state(self) -> TickState:
@@ -419,7 +424,7 @@ class Trainer:
                 self._evaluate_round(r, self.pending.pop(r))
 
     def _evaluate_round(self, r: int, slot: dict) -> None:
-        start = time.perf_counter()
+        start, compile_before = time.perf_counter(), self.greedy.compile_seconds
         mask = slot["submitted"].cpu().numpy()
         # Besides the scores: the values behind them per selection start (two-car: capture times, NaN without
         # capture; other games: returns) and each learner's own environment steps at the snapshot, and the training
@@ -427,7 +432,7 @@ class Trainer:
         record = {"episode": r * self.cfg.eval.every, "learning_time_s": self.learning_time,
                   "steps": np.where(mask, slot["steps"].cpu().numpy(), -1).astype(float)}
         for role in self.learning:
-            scores, values = self.scoring.score(role, self.agents[role].policy(slot["actor"][role]))
+            scores, values = self.scoring.score(role, GreedyPolicy.of(self.agents[role], slot["actor"][role]))
             record.update({key: np.where(mask[:, None], value, np.nan) for key, value in values.items()})
             better = mask & (scores < self.best_score[role])
             self.best_score[role] = np.where(better, scores, self.best_score[role])
@@ -437,7 +442,9 @@ class Trainer:
                 masked_copy_(self.best_actor[role][name], value, better_t)
             record[role] = np.where(mask, scores, np.nan)
         self.eval_history.append(record)
-        self.eval_time += time.perf_counter() - start
+        compiled = self.greedy.compile_seconds - compile_before
+        self.compile_time += compiled
+        self.eval_time += time.perf_counter() - start - compiled
         for cb in self.callbacks:
             getattr(cb, "on_evaluation", lambda *a: None)(self, record)
 
@@ -445,12 +452,15 @@ class Trainer:
         """The score of ``controller`` playing ``role`` (lower is better; :attr:`scoring`): on the two-car game the
         mean capture time against the classical opponent on the selection starts (the evader's score is its
         negative; a game without capture counts as twice the time limit)."""
-        return self.scoring.score(role, self.agents[role].policy(controller))[0]
+        return self.scoring.score(role, GreedyPolicy.of(self.agents[role], controller))[0]
 
     def evaluate(self, role_policies: dict, positions: list[list[float]]) -> list[list[float | None]]:
         """The two-car game: capture times ``[L][S]`` with the given learned policies (others classical) from
         ``positions``."""
-        return self.scoring.evaluate(role_policies, positions)
+        before = self.greedy.compile_seconds
+        times = self.scoring.evaluate(role_policies, positions)
+        self.compile_time += self.greedy.compile_seconds - before
+        return times
 
     def _episodes_completed(self) -> None:
         done = self.completed_episodes()

@@ -21,7 +21,7 @@ import torch
 
 from fuzzytorch import rng
 from fuzzytorch._checks import check_mirror, check_range
-from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play
+from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play, plays
 
 
 @dataclass
@@ -86,6 +86,8 @@ class MultiPursuerGameConfig:
         """``capture_rate`` and ``median_capture_time_s`` over the evaluation starts: ``classical`` (every pursuer
         classical; one number) and ``learned`` (every pursuer its learner's final controller; per learner, None for
         a learner that diverged), and ``learned_best`` with the best controllers where the run kept them."""
+        from fuzzytorch.training.greedy import GreedyPolicy
+
         game, keys = trainer.game, self.evaluation_keys(trainer.device)
         strategies = game.strategies()
         classical = self.classical_times()
@@ -95,9 +97,11 @@ class MultiPursuerGameConfig:
             key = "learned" if controller == "final" else "learned_best"
             players = dict(strategies)
             for role in trainer.learning:
-                agent = trainer.agents[role]
-                players[role] = agent.policy() if controller == "final" else agent.policy(trainer.best_actor[role])
-            times = play(game, players, keys, trainer.L).capture_time.cpu().numpy()
+                snapshot = None if controller == "final" else trainer.best_actor[role]
+                players[role] = GreedyPolicy.of(trainer.agents[role], snapshot)
+            start = game.reset(keys, torch.zeros_like(keys))
+            played = trainer.greedy.play(game, start, players, game.max_steps)  # (compiled with the engine)
+            times = plays(game, played, trainer.L, keys.shape[0]).capture_time.cpu().numpy()
             rate[key] = [None if frozen[k] else capture_rate(times[k]) for k in range(trainer.L)]
             median[key] = [None if frozen[k] else median_time(times[k]) for k in range(trainer.L)]
         return {"capture_rate": rate, "median_capture_time_s": median, "evaluation_starts": int(keys.shape[0]),

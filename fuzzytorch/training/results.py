@@ -6,6 +6,7 @@ import numpy as np
 
 from fuzzytorch import paper
 from fuzzytorch.training.config import Config
+from fuzzytorch.training.greedy import GreedyPolicy
 from fuzzytorch.training.loop import Trainer
 from fuzzytorch.training.stats import format_times
 
@@ -35,8 +36,8 @@ def build_results(trainer: Trainer, status: str = "finished") -> dict:
     for controller in controllers:
         if not trainer.learning or status == "interrupted" or not positions:  # (no starts: not the two-car game)
             break
-        policies = {role: (trainer.agents[role].policy() if controller == "final" else
-                           trainer.agents[role].policy(trainer.best_actor[role])) for role in trainer.learning}
+        policies = {role: GreedyPolicy.of(trainer.agents[role], None if controller == "final" else
+                                          trainer.best_actor[role]) for role in trainer.learning}
         if "pursuer" in policies:
             add("learned", "classical", controller, {"pursuer": policies["pursuer"]})
         if "evader" in policies:

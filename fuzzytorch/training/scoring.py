@@ -4,10 +4,12 @@ A *scoring* turns a role's greedy policy (every learner's at once, ``obs (L, *, 
 per learner, lower is better, and the per-start values behind it for the records.  Two are given:
 
 - :class:`CaptureScoring`, the two-car game's: the mean capture time against the classical opponent from fixed
-  evader starts (a game without capture counts as twice the time limit), by the rules' own greedy player
-  (:func:`~fuzzytorch.games.capture_times`);
+  evader starts (a game without capture counts as twice the time limit);
 - :class:`ReturnScoring`, any game of the protocol: minus the mean greedy return over a few fixed starts, played in
-  the game itself (batched: learners × starts in one batch).
+  the game itself.
+
+Both play learners × starts as one batch through :attr:`games` (:class:`~fuzzytorch.training.greedy.GreedyGames`:
+compiled on padded lanes when the trainer's engine is, else eagerly), the one greedy game of the package.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ import torch
 from torch import Tensor
 
 from fuzzytorch import rng
-from fuzzytorch.games import capture_times, classical_policies
-from fuzzytorch.games.protocol import select
+from fuzzytorch.games import classical_policies
+from fuzzytorch.training.greedy import GreedyGames
 
 Policy = Callable[[Tensor], Tensor]
 
@@ -62,19 +64,27 @@ class CaptureScoring:
         game: the two-car game (:class:`~fuzzytorch.games.two_cars.TwoCarGame`).
         positions: the selection starts of the evader ``[[x, y], …]``.
         learners, dtype, device: of the batch.
+
+    Attributes:
+        games: what plays the games (eager until the trainer gives its compiled one).
     """
 
     def __init__(self, game, positions: list[list[float]], learners: int, dtype: torch.dtype,
                  device: torch.device) -> None:
-        self.rules, self.positions = game.rules, positions
+        self.game, self.rules, self.positions = game, game.rules, positions
         self.learners, self.dtype, self.device = learners, dtype, device
+        self.classical = dict(zip(("pursuer", "evader"), classical_policies(self.rules), strict=True))
+        self.games = GreedyGames(learners)
 
     def evaluate(self, role_policies: Mapping[str, Policy], positions: list[list[float]]) -> list[list[float | None]]:
-        """Capture times ``[L][S]`` with the given learned policies (the other roles classical) from ``positions``."""
-        pursuer, evader = classical_policies(self.rules)
-        p, e = role_policies.get("pursuer", pursuer), role_policies.get("evader", evader)
-        starts = torch.tensor(positions, dtype=self.dtype, device=self.device)
-        return capture_times(self.rules, p, e, starts, learners=self.learners)
+        """Capture times ``[L][S]`` with the given learned policies (the other roles classical) from ``positions``:
+        seconds, an exact multiple of ``T`` rounded to 10 decimals, or None where the evader was not caught."""
+        players = {**self.classical, **role_policies}
+        starts = self.rules.initial_state(torch.tensor(positions, dtype=self.dtype, device=self.device))
+        played = self.games.play(self.game, starts, players, self.rules.max_steps)
+        steps = torch.where(played.terminated, played.length, torch.full_like(played.length, -1)).tolist()
+        T = self.rules.time_step
+        return [[None if n < 0 else round(n * T, 10) for n in row] for row in steps]
 
     def score(self, role: str, policy: Policy) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Scores ``(L,)`` (lower is better) and ``{"<role>_times": (L, S)}`` (NaN: no capture)."""
@@ -95,47 +105,30 @@ class ReturnScoring:
         starts: ``S``.
         strategies: ``{role: policy}`` for the roles that do not learn.
         max_steps: an upper bound on an episode's length (a game that has not ended by then is cut there).
+
+    Attributes:
+        games: what plays the games (eager until the trainer gives its compiled one).
     """
 
     def __init__(self, game, learners: int, starts: int, strategies: Mapping[str, Policy], max_steps: int,
                  device: torch.device | str = "cpu") -> None:
         self.game, self.learners, self.starts = game, learners, starts
         self.strategies, self.max_steps = dict(strategies), max_steps
-        keys = rng.learner_keys(EVALUATION_SEED, starts).to(device)
-        self.keys = keys.repeat(learners)  # (L · S,): learner-major
-        self.episode = torch.zeros_like(self.keys)
+        self.keys = rng.learner_keys(EVALUATION_SEED, starts).to(device)
+        self.games = GreedyGames(learners)
 
     @torch.no_grad()
     def returns(self, policies: Mapping[str, Policy]) -> dict[str, np.ndarray]:
         """The return ``(L, S)`` of every role from every start, with ``policies`` (``obs (L, S, n) -> (L, S)``) for
         the learning roles and the strategies for the others."""
-        L, S, game = self.learners, self.starts, self.game
-        state = game.reset(self.keys, self.episode)
-        players = {**self.strategies, **policies}
-        done = torch.zeros(L * S, dtype=torch.bool, device=self.keys.device)
-        totals: dict[str, Tensor] = {}
-        for _ in range(self.max_steps):
-            obs = game.observe(state)
-            actions = {role: _flat(players[role](obs[role].reshape(L, S, -1)), L * S) for role in game.roles}
-            result = game.step(state, actions)
-            for role, reward in result.reward.items():
-                gained = torch.where(done, torch.zeros_like(reward), reward)
-                totals[role] = totals[role] + gained if role in totals else gained
-            state = select(done, state, result.state)  # finished games hold still
-            done = done | result.terminated | result.truncated
-            if bool(done.all()):
-                break
-        return {role: total.reshape(L, S).cpu().numpy().astype(float) for role, total in totals.items()}
+        starts = self.game.reset(self.keys, torch.zeros_like(self.keys))
+        played = self.games.play(self.game, starts, {**self.strategies, **policies}, self.max_steps)
+        return {role: total.cpu().numpy().astype(float) for role, total in played.returns.items()}
 
     def score(self, role: str, policy: Policy) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Scores ``(L,)``: minus the mean return; and ``{"<role>_returns": (L, S)}``."""
         returns = self.returns({role: policy})[role]
         return -returns.mean(1), {f"{role}_returns": returns}
-
-
-def _flat(action: Tensor, batch: int) -> Tensor:
-    """An action ``(L, S)`` or ``(L, S, A)`` as ``(L · S)`` or ``(L · S, A)``."""
-    return action.reshape(batch, *action.shape[2:])
 
 
 # Gymnasium's own envs score the final controllers: episode i of every learner starts from reset(seed=FINAL_SEED + i)
