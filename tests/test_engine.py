@@ -128,7 +128,9 @@ def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -
     graphs = counters["stats"]["unique_graphs"]
     compiled.train()
     assert not eager.engine.compiled and compiled.engine.compiled and compiled.engine.compile_seconds > 0
-    assert counters["stats"]["unique_graphs"] - graphs == 1  # compiled once: restarts and episode ends never recompile
+    # the chunk compiled once (restarts and episode ends never recompile), and each pairing of the selection games once
+    selection = compiled.greedy.compiles
+    assert selection == len(compiled.learning) and counters["stats"]["unique_graphs"] - graphs == 1 + selection
     return eager, compiled
 
 
@@ -242,7 +244,8 @@ def test_a_compiled_batch_is_its_single_learners_bit_for_bit():
     graphs = counters["stats"]["unique_graphs"]
     single.train()
     assert batch.engine.lanes == single.engine.lanes == 16
-    assert counters["stats"]["unique_graphs"] - graphs == 0  # one learner runs on the batch's compiled chunk
+    assert counters["stats"]["unique_graphs"] - graphs == 0  # the batch's compiled chunk and selection games
+    assert single.greedy.compiles == 0 and len(single.greedy._functions) == 1
     assert_same_learner(batch, 2, single, 0)
 
 

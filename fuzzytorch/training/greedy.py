@@ -35,6 +35,9 @@ from fuzzytorch.training.engine import COMPILE_OPTIONS, _cacheable_while_loop, _
 
 log = logging.getLogger("fuzzytorch")
 
+_SHARED: dict[Hashable, Callable[..., Any]] = {}  # share key -> the greedy games the first trainer compiled
+MAX_SHARED = 32  # compiled games a process keeps for later trainers (the oldest goes first)
+
 
 class GreedyPolicy:
     """Role's greedy policy ``obs (L, S, n) -> action (L, S)``: ``agent.greedy(state, obs)`` with ``state`` (every
@@ -61,20 +64,27 @@ class GreedyGames:
         compile: compiled (after a failed compile: eager from then on).
         lanes_agents: ``lanes -> {role: agent}``, the learners' agents built for ``lanes`` learners (the compiled
             games call their ``greedy``; the agents are shells, every tensor comes from the :class:`GreedyPolicy`).
+        share: what the agents compute besides their state (the trainer's configuration without the seed, the
+            learner count and the budget; as the engine's ``share``): the greedy games of one process with equal
+            keys, lanes and starts call one compiled game (a batch and its single runs, a paused run and its
+            resume).
 
     Attributes:
         compile_seconds: the wall time of the compiled calls that compiled (tracing and compiling).
+        compiles: the games this object compiled (not those it found compiled).
     """
 
     def __init__(self, learners: int, compile: bool = False,
-                 lanes_agents: Callable[[int], Mapping[str, Agent]] | None = None) -> None:
+                 lanes_agents: Callable[[int], Mapping[str, Agent]] | None = None, share: Hashable | None = None
+                 ) -> None:
         self.learners = learners
         self.compiled = bool(compile) and lanes_agents is not None
         self.lanes = padded_lanes(learners)
+        self.share = share
         self._lanes_agents = lanes_agents
         self._agents: Mapping[str, Agent] | None = None
         self._functions: dict[Hashable, Callable[..., Any]] = {}
-        self.compile_seconds = 0.0
+        self.compile_seconds, self.compiles = 0.0, 0
 
     @torch.no_grad()
     def play(self, game: Any, starts: Any, players: Mapping[str, Callable[[Tensor], Tensor]],
@@ -107,9 +117,11 @@ class GreedyGames:
         state_leaves, state_spec = tree_flatten(states)
         carry, carry_spec = tree_flatten(start_games(game, start))
         inputs, n = [*state_leaves, *carry], len(state_leaves)
-        key = (id(game), tuple(learned), tuple((role, id(p)) for role, p in sorted(strategies.items())), max_steps,
-               state_spec, carry_spec, tuple((x.shape, x.dtype) for x in inputs))
-        function = self._functions.get(key)
+        # (the strategies by name and the game by value where shared: equal configurations play equal games)
+        plays = (tuple(learned), max_steps, state_spec, carry_spec, tuple((x.shape, x.dtype) for x in inputs))
+        key = ((id(game), tuple((role, id(p)) for role, p in sorted(strategies.items())), plays) if self.share is None
+               else (self.share, _by_value(game), tuple((r, _name(p)) for r, p in sorted(strategies.items())), plays))
+        function = self._functions.get(key) or _SHARED.get(key)
         fresh = function is None
         if fresh:
             agents, shape = self._agents, (lanes, width)
@@ -141,9 +153,27 @@ class GreedyGames:
             return None
         if fresh:
             self.compile_seconds += time.perf_counter() - began
-            self._functions[key] = function
+            self.compiles += 1
+            if self.share is not None:
+                while len(_SHARED) >= MAX_SHARED:
+                    del _SHARED[next(iter(_SHARED))]
+                _SHARED[key] = function
+        self._functions[key] = function
         played = tree_unflatten(list(out), carry_spec)
         return tree_map(lambda x: x.reshape(lanes, width, *x.shape[1:])[:L, :S], played)
+
+
+def _by_value(game: Any) -> Hashable:
+    """A game as a key: itself where it hashes (a frozen dataclass of numbers), else its identity."""
+    try:
+        hash(game)
+    except TypeError:
+        return id(game)
+    return game
+
+
+def _name(strategy: Any) -> str:
+    return f"{getattr(strategy, '__module__', '')}.{getattr(strategy, '__qualname__', type(strategy).__qualname__)}"
 
 
 def _greedy(agent: Agent, state: State) -> Callable[[Tensor], Tensor]:

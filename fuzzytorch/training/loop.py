@@ -147,7 +147,7 @@ class Trainer:
         self.engine = self._engine()
         # the selection games and the final evaluation: learners x starts in one batch, compiled as the ticks are
         self.greedy = GreedyGames(L, self.engine_name == "compiled" and bool(self.learning),
-                                  lambda lanes: self._tick_for(lanes).agents)
+                                  lambda lanes: self._tick_for(lanes).agents, share=self._tick_key())
         if hasattr(self.scoring, "games"):
             self.scoring.games = self.greedy
         for role in self.learning:
