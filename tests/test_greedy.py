@@ -105,10 +105,11 @@ def test_learner_k_of_a_compiled_batch_plays_the_single_runs_selection_games_bit
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("game", ["case1", "case3", "pendulum", "multi_pursuer"])
+@pytest.mark.parametrize("game", ["case1", "case3", "case3_distance", "pendulum", "multi_pursuer"])
 def test_learner_k_of_17_is_its_single_run_and_the_eager_games_to_rounding(game):
     """17 learners (32 lanes) against the single runs (16 lanes): every game the protocol scores, the two-car
-    cases by capture time (case 3: both roles learn), the others by their greedy return."""
+    cases by capture time (case 3: both roles learn; with the distance input too), the others by their greedy
+    return."""
     overrides = [f"game={game}"] + (["game.pursuers=2"] if game == "multi_pursuer" else [])
     batch = perturbed_trainer(overrides, learners=17, seed=0)
     compiled = selection_play(batch)
