@@ -134,7 +134,9 @@ def trained_pair(learners: int, case: int = 1, method=None, episodes: int = 4) -
     graphs = compiles()
     compiled.train()
     assert not eager.engine.compiled and compiled.engine.compiled and compiled.engine.compile_seconds > 0
-    assert compiles() - graphs == 1  # compiled once: restarts and episode ends never recompile
+    # the chunk compiled once (restarts and episode ends never recompile), and each pairing of the selection games once
+    selection = compiled.greedy.compiles
+    assert selection == len(compiled.learning) and compiles() - graphs == 1 + selection
     return eager, compiled
 
 
@@ -246,7 +248,8 @@ def test_a_compiled_batch_is_its_single_learners_bit_for_bit():
     graphs = compiles()
     single.train()
     assert batch.engine.lanes == single.engine.lanes == 16
-    assert compiles() - graphs == 0  # one learner runs on the batch's compiled chunk
+    assert compiles() - graphs == 0  # the batch's compiled chunk and selection games
+    assert single.greedy.compiles == 0 and len(single.greedy._functions) == 1
     assert_same_learner(batch, 2, single, 0)
 
 
