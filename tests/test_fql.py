@@ -231,3 +231,49 @@ def test_train_py_meets_gymnasiums_threshold_on_cartpole(tmp_path) -> None:
     results = run(compose(["game=cartpole", "learners=16", "train.compile=true", "train.progress=false"]), tmp_path)
     final = results["final_returns"]
     assert len(final) == 16 and sum(r >= 475 for r in final) >= 8 and sorted(final)[7] >= 475
+
+
+def test_the_report_shows_the_median_learners_rules_and_its_policy_over_theta_and_theta_dot(tmp_path) -> None:
+    """``python -m fuzzytorch.report.returns`` on a CartPole run: the median learner's rules as a table over the
+    sets of (θ, θ̇) (x and ẋ at their middle set, Z) whose cells are the rule's greedy action and q-values, every
+    rule in rules.csv, and the greedy policy plotted over (θ, θ̇) with x = ẋ = 0."""
+    import csv
+
+    import numpy as np
+    from conftest import compose
+
+    from fuzzytorch.report.returns import median_learner, plotted_inputs, policy_grid, returns_report
+    from fuzzytorch.training import load_trainer, run
+
+    overrides = ["game=cartpole", "learners=3", "train.episodes=3", "train.compile=false", "train.progress=false",
+                 "eval.every=0", "eval.final_episodes=2", "game.max_steps=20", "method.n_mfs=3",
+                 "method.lr_start=0.5"]
+    results = run(compose(overrides), tmp_path)
+    text = returns_report(tmp_path, tmp_path / "report", threshold=475.0).read_text()
+    k = median_learner(results["final_returns"])
+    agent = load_trainer(tmp_path / "last.pt").agents["agent"]
+    q = agent.fis.consequents.detach()[k].reshape(3, 3, 3, 3, 2)  # (x, x_dot, theta, theta_dot, action)
+    assert not torch.equal(q, torch.full_like(q, 100.0))  # it learned something to show
+    assert f"median learner ({k}, final return {results['final_returns'][k]:.1f})" in text
+    assert "| theta \\ theta_dot | N | Z | P |" in text and "x Z, x_dot Z" in text
+    for i, label in enumerate("NZP"):  # row theta = label: x, x_dot at Z (index 1)
+        cells = [f"{['left', 'right'][int(q[1, 1, i, j].argmax())]} ({q[1, 1, i, j, 0]:.1f} / "
+                 f"{q[1, 1, i, j, 1]:.1f})" for j in range(3)]
+        assert f"| {label} | " + " | ".join(cells) + " |" in text
+    with open(tmp_path / "report" / "rules.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 81 and list(rows[0]) == ["rule", "x", "x_dot", "theta", "theta_dot", "q_left", "q_right",
+                                                 "greedy"]
+    rule = 1 * 27 + 2 * 9 + 0 * 3 + 1  # x Z, x_dot P, theta N, theta_dot Z: the first input varying slowest
+    assert [rows[rule][n] for n in ("x", "x_dot", "theta", "theta_dot")] == ["Z", "P", "N", "Z"]
+    assert np.allclose([float(rows[rule]["q_left"]), float(rows[rule]["q_right"])], q[1, 2, 0, 1].tolist(),
+                       rtol=1e-5)
+    # the policy plot's slice: theta and theta_dot over their ranges, x = x_dot = 0; its actions are the agent's
+    assert plotted_inputs(GAME, "agent") == (2, 3)
+    obs, thetas, theta_dots = policy_grid(OBS_SPACE, (2, 3), points=5)
+    assert torch.equal(obs[:, :2], torch.zeros(25, 2)) and thetas[:, 0].tolist() == pytest.approx(
+        [-0.20944, -0.10472, 0.0, 0.10472, 0.20944], abs=1e-5) and theta_dots[0].tolist() == [-3.5, -1.75, 0, 1.75,
+                                                                                              3.5]
+    assert torch.equal(obs[7, 2:], torch.tensor([thetas[1, 0], theta_dots[0, 2]]))  # the first input slowest
+    assert (tmp_path / "report" / "policy.png").exists() and "(The greedy action over (theta, theta_dot), " \
+        "x = 0, x_dot = 0: the middle of their ranges)." in text

@@ -439,6 +439,8 @@ class CartPole(_ClassicControl):
     def polemass_length(self) -> float:
         return self.masspole * self.length
 
+    plot_inputs = ("theta", "theta_dot")  # the report's policy plot (fuzzytorch.report.returns), the rest at 0
+
     def observation_space(self, role: str = ROLE) -> Box:
         self._check_role(role)
         x, theta = self.x_threshold, self.theta_threshold_radians

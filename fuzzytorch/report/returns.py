@@ -2,7 +2,8 @@
 ``gymnasium``): Gymnasium's returns over the seeds, the learning curves, the learned rules of the median learner and
 a plot of its policy over a 2-D slice of the state space.
 
-``python -m fuzzytorch.report.returns RUN_DIR OUT_DIR`` writes ``OUT_DIR/returns.md`` and two figures.
+``python -m fuzzytorch.report.returns RUN_DIR OUT_DIR`` writes ``OUT_DIR/returns.md`` and two figures (and, for
+fuzzy Q-learning, ``rules.csv``: every rule's q-values).
 """
 
 from __future__ import annotations
@@ -76,37 +77,89 @@ def returns_report(run_dir: str | Path, out_dir: str | Path, threshold: float | 
     if actor is not None and hasattr(actor, "decision_table"):
         lines += [f"The learned rules of the median learner ({k}, final return {results['final_returns'][k]:.1f}):",
                   "", actor.decision_table(k).to_markdown(), ""]
+    elif getattr(agent, "n_actions", None) is not None and hasattr(agent, "fis"):  # fuzzy Q-learning
+        lines += [f"The learned rules of the median learner ({k}, final return {results['final_returns'][k]:.1f}):",
+                  "", *q_rule_table(agent, k, plotted_inputs(trainer.game, role), out / "rules.csv"), ""]
     lines += _policy_plot(trainer, role, k, out / "policy.png")  # any agent: a discrete one's action index
     path = out / "returns.md"
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
+def plotted_inputs(game, role: str) -> tuple[int, int]:
+    """The indices of the two observations the policy is plotted over: the game's ``plot_inputs`` names (CartPole:
+    θ and θ̇), else the first two."""
+    names = list(game.observation_space(role).names)
+    chosen = getattr(game, "plot_inputs", None) or names[:2]
+    return names.index(chosen[0]), names.index(chosen[1])
+
+
+def policy_grid(space, pair: tuple[int, int], points: int = 61) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Observations ``(points², n_obs)`` over the ranges of inputs ``pair`` (a ``points × points`` grid, the first
+    input varying slowest), every other input at the middle of its range; and the grid's two coordinates."""
+    ranges = space.ranges()
+    xs, ys = torch.meshgrid(*(torch.linspace(*ranges[i], points, dtype=torch.float64) for i in pair), indexing="ij")
+    obs = torch.tensor([(lo + hi) / 2 for lo, hi in ranges], dtype=torch.float64).repeat(xs.numel(), 1)
+    obs[:, pair[0]], obs[:, pair[1]] = xs.reshape(-1), ys.reshape(-1)
+    return obs, xs, ys
+
+
+def q_rule_table(agent, k: int, pair: tuple[int, int], csv_path: Path) -> list[str]:
+    """Fuzzy Q-learning's rules of learner ``k``: a markdown table over the sets of inputs ``pair`` (rows the first,
+    columns the second; every other input at its middle set) whose cells hold the rule's greedy action and its
+    q-values; every rule, its sets and q-values, goes to ``csv_path``."""
+    from fuzzytorch.nn.membership import default_mf_labels
+
+    fis = agent.fis
+    counts, names = fis.rules.counts, list(fis.input_names)
+    labels = [default_mf_labels(m) for m in counts]
+    actions = list(fis.output_names)
+    q = fis.consequents.detach()[k].reshape(*counts, len(actions))  # the grid: the first input varying slowest
+    header = ["rule", *names, *(f"q_{a}" for a in actions), "greedy"]
+    rows = [",".join(header)]
+    for rule, index in enumerate(np.ndindex(*counts)):
+        values = q[index]
+        rows.append(",".join([str(rule), *(labels[i][j] for i, j in enumerate(index)),
+                              *(f"{v:.6g}" for v in values.tolist()), actions[int(values.argmax())]]))
+    csv_path.write_text("\n".join(rows) + "\n")
+    a, b = pair
+    rest = [i for i in range(len(names)) if i not in pair]
+    lines = [f"| {names[a]} \\ {names[b]} | " + " | ".join(labels[b]) + " |", "|---" * (counts[b] + 1) + "|"]
+    for i in range(counts[a]):
+        cells = []
+        for j in range(counts[b]):
+            index = [m // 2 for m in counts]
+            index[a], index[b] = i, j
+            values = q[tuple(index)]
+            cells.append(f"{actions[int(values.argmax())]} ({' / '.join(f'{v:.1f}' for v in values.tolist())})")
+        lines.append(f"| {labels[a][i]} | " + " | ".join(cells) + " |")
+    middle = ", ".join(f"{names[i]} {labels[i][counts[i] // 2]}" for i in rest)
+    return [*lines, "", f"(Each cell: the rule's greedy action and its q-values ({' / '.join(actions)}); "
+            + (f"{middle}; " if middle else "") + f"all {fis.n_rules} rules in [rules.csv](rules.csv).)"]
+
+
 def _policy_plot(trainer, role: str, k: int, path: Path) -> list[str]:
-    """The median learner's greedy action over the first two observations (the others at the middle of their
-    ranges)."""
+    """The median learner's greedy action over two observations (the game's ``plot_inputs``, else the first two),
+    the others at the middle of their ranges."""
     import matplotlib.pyplot as plt
 
     space = trainer.game.observation_space(role)
-    ranges = space.ranges()
-    grid = [torch.linspace(lo, hi, 61, dtype=trainer.dtype) for lo, hi in ranges[:2]]
-    xs, ys = torch.meshgrid(*grid, indexing="ij")
-    obs = torch.zeros(trainer.L, xs.numel(), len(space.names), dtype=trainer.dtype)
-    for i, (lo, hi) in enumerate(ranges):
-        obs[..., i] = (lo + hi) / 2
-    obs[..., 0], obs[..., 1] = xs.reshape(-1), ys.reshape(-1)
+    pair = plotted_inputs(trainer.game, role)
+    obs, xs, ys = policy_grid(space, pair)
     with torch.no_grad():
-        action = trainer.agents[role].policy()(obs)[k].reshape(xs.shape)
+        action = trainer.agents[role].policy()(obs.to(trainer.dtype).expand(trainer.L, -1, -1))[k]
     figure, axis = plt.subplots(figsize=(5, 4))
-    mesh = axis.pcolormesh(xs.numpy(), ys.numpy(), action.numpy(), shading="auto", cmap="coolwarm")
+    mesh = axis.pcolormesh(xs.numpy(), ys.numpy(), action.reshape(xs.shape).double().numpy(), shading="auto",
+                           cmap="coolwarm")
     figure.colorbar(mesh, label="greedy action")
-    axis.set(xlabel=space.names[0], ylabel=space.names[1], title=f"learner {k}")
+    names = space.names
+    axis.set(xlabel=names[pair[0]], ylabel=names[pair[1]], title=f"learner {k}")
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
-    rest = ", ".join(space.names[2:])
-    return ["![policy](policy.png)", "", f"(The greedy action over ({space.names[0]}, {space.names[1]})"
-            + (f", {rest} at the middle of their ranges)." if rest else ").")]
+    rest = ", ".join(f"{names[i]} = {obs[0, i].item():g}" for i in range(len(names)) if i not in pair)
+    return ["![policy](policy.png)", "", f"(The greedy action over ({names[pair[0]]}, {names[pair[1]]})"
+            + (f", {rest}: the middle of their ranges)." if rest else ").")]
 
 
 if __name__ == "__main__":
