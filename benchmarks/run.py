@@ -18,8 +18,9 @@ Sections (``--only``):
 - ``comparison``: the paper's comparison as ``bash scripts/comparison.sh`` (every learning method × cases 1–3, 32
   learners × 1000 episodes, and classical cases 1–2; two processes of one thread), from an empty compile cache,
   wall time against the numpy yardstick's one-learner 1000-episode run (``--comparison-episodes`` for fewer).
-- ``classic``: Gymnasium's classic control in torch: training on ``game=pendulum`` (its default method) against
-  ``qlfis_robust`` on the two-car game, at 1024 learners, and a random policy's env-steps/s at 4096 envs.
+- ``classic``: Gymnasium's classic control in torch: a random policy's env-steps/s at 4096 envs (eager and
+  compiled), where an eager Pendulum tick goes at 1024 learners (3, 5, 7 sets per input), and training on
+  ``game=pendulum`` (its default method) against ``qlfis_robust`` on the two-car game at 1024 learners.
 - ``scaling``: µs per learner-step against learners, rules (3, 5, 7 sets per input) and episode length; the plot
   is saved as ``benchmarks/scaling.png``.
 
@@ -312,35 +313,70 @@ def plot(by_learners: list, by_rules: list, by_length: list, rules_l: int, lengt
 # ---------------------------------------------------------------------------------------------- classic control
 def section_classic(args: argparse.Namespace, cache: dict) -> None:
     """Gymnasium's classic control in torch: training on ``game=pendulum`` (its default method) beside
-    ``qlfis_robust`` on the two-car game, both at 1024 learners, one thread, one right after the other; and a random
-    policy's env-steps/s at 4096 envs, compiled (CPU time)."""
+    ``qlfis_robust`` on the two-car game, both at 1024 learners, one thread, one right after the other, and where
+    the Pendulum's tick goes (its rule count: 3, 5, 7 sets per input, eager profile); and a random policy's
+    env-steps/s at 4096 envs, eager (one tick a call) and compiled (``--classic-unroll`` ticks a call; 0: not
+    compiled), CPU time.  Every rate also as a multiple of the numpy yardstick's learner-steps/s."""
     from bench_classic import make_ticks
     from bench_classic import rate as env_rate
 
     from fuzzytorch import rng
     from fuzzytorch.games.classic import GAMES
 
+    yardstick = cache.get("yardstick") or yardstick_rate()
+    cache["yardstick"] = yardstick
     learners = 1024
-    print(f"\n## Classic control (compiled, 1 thread, CPU time; L={learners} learners)")
-    pendulum = compose(["game=pendulum"]).method.name
-    two_cars = training_rate("qlfis_robust", learners, args.seconds, threads=1)
-    print(fmt_rate(two_cars), " (two-car game, case 1)", flush=True)
-    game_rate = training_rate(pendulum, learners, args.seconds, threads=1, overrides=("game=pendulum",))
-    print(fmt_rate(game_rate), " (game=pendulum, its default method)", flush=True)
-    print(f"  pendulum / two-car: {game_rate.steps_per_s / two_cars.steps_per_s:.2f}x learner-steps/s", flush=True)
+    print(f"\n## Classic control (1 thread, CPU time; numpy yardstick {yardstick:,.0f} learner-steps/s)")
     torch.set_num_threads(1)
-    envs, unroll = 4096, 4
+    envs = 4096
     for name in ("cartpole", "pendulum", "mountain_car_continuous"):
         game = GAMES[name]()
         keys, zeros = rng.learner_keys(0, envs), torch.zeros(envs, dtype=torch.int64)
         inputs = (game.reset(keys, zeros), keys, zeros, zeros)
-        start = time.perf_counter()
-        ticks = torch.compile(make_ticks(game, unroll), fullgraph=True)
-        ticks(*inputs)
-        compile_s = time.perf_counter() - start
-        speed = env_rate(ticks, inputs, envs * unroll, args.seconds, clock=time.process_time)
-        print(f"  random policy {name:<24} envs={envs} {speed:10.3e} env-steps/s (first call (compile) "
-              f"{compile_s:.0f} s)", flush=True)
+        speed = env_rate(make_ticks(game, 1), inputs, envs, args.seconds, clock=time.process_time)
+        print(f"  random policy {name:<24} envs={envs} eager    {speed:10.3e} env-steps/s "
+              f"({speed / yardstick:6.0f}× numpy)", flush=True)
+        if args.classic_unroll:
+            start = time.perf_counter()
+            ticks = torch.compile(make_ticks(game, args.classic_unroll), fullgraph=True)
+            ticks(*inputs)
+            compile_s = time.perf_counter() - start
+            speed = env_rate(ticks, inputs, envs * args.classic_unroll, args.seconds, clock=time.process_time)
+            print(f"  random policy {name:<24} envs={envs} compiled {speed:10.3e} env-steps/s "
+                  f"({speed / yardstick:6.0f}× numpy; {args.classic_unroll} ticks a call, first call (compile) "
+                  f"{compile_s:.0f} s)", flush=True)
+    for n_mfs in (3, 5, 7):
+        profile_tick("pendulum", learners, n_mfs)
+    if args.classic_unroll:
+        pendulum = compose(["game=pendulum"]).method.name
+        two_cars = training_rate("qlfis_robust", learners, args.seconds, threads=1)
+        print(fmt_rate(two_cars, yardstick), " (two-car game, case 1)", flush=True)
+        game_rate = training_rate(pendulum, learners, args.seconds, threads=1, overrides=("game=pendulum",))
+        print(fmt_rate(game_rate, yardstick), " (game=pendulum, its default method)", flush=True)
+        print(f"  pendulum / two-car: {game_rate.steps_per_s / two_cars.steps_per_s:.2f}x learner-steps/s", flush=True)
+
+
+def profile_tick(game: str, learners: int, n_mfs: int, ticks: int = 20) -> None:
+    """Where an eager tick of ``game=<game>`` (its default method, ``method.n_mfs``) goes at ``learners``: its µs a
+    learner-step and the ops that take the most of it (torch's profiler, self CPU time)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    cfg = compose([f"game={game}", f"learners={learners}", f"method.n_mfs={n_mfs}", "eval.every=0",
+                   "train.progress=false", "train.compile=false"])
+    trainer = Trainer(cfg)
+    agent = trainer.agents[trainer.learning[0]]
+    rules = agent.actor.n_rules if hasattr(agent, "actor") else agent.fis.n_rules
+    trainer.step(ticks=3)  # the agent's and the game's functions, eagerly, without the engine's lane copies
+    steps, start = trainer.total_steps(), time.process_time()
+    trainer.step(ticks=ticks)  # timed without the profiler, which slows every op
+    us = (time.process_time() - start) / max(trainer.total_steps() - steps, 1) * 1e6
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        trainer.step(ticks=ticks)
+    table = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in table) or 1.0
+    top = ", ".join(f"{e.key} {100 * e.self_cpu_time_total / total:.0f} %" for e in table[:6])
+    print(f"  game={game} {cfg.method.name} n_mfs={n_mfs} ({rules} rules) L={learners} eager: {us:.2f} µs a "
+          f"learner-step; the ops of the most self time (profiled): {top}", flush=True)
 
 
 SECTIONS = {"ticks": section_ticks, "compile": section_compile, "single": section_single,
@@ -353,6 +389,9 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS))
     parser.add_argument("--methods", nargs="+", default=None, help="the methods of the ticks section (default: all)")
     parser.add_argument("--learners", nargs="+", type=int, default=None, help="the learner counts of the ticks section")
+    parser.add_argument("--classic-unroll", type=int, default=4,
+                        help="ticks per compiled call of the classic section's random policy (0: eager only, and no "
+                             "compiled training rates)")
     parser.add_argument("--comparison-episodes", type=int, default=None,
                         help="episodes of each comparison run (default 1000, --quick 100)")
     args = parser.parse_args()

@@ -229,3 +229,21 @@ def test_pendulums_mirror_flips_sin_theta_and_theta_dot() -> None:
     torch.testing.assert_close(game.observe(mirrored.state)["agent"], game.observe(ahead.state)["agent"] * flip,
                                rtol=RTOL, atol=ATOL)
     torch.testing.assert_close(mirrored.reward["agent"], ahead.reward["agent"], rtol=RTOL, atol=ATOL)
+
+
+def test_cartpoles_mirror_flips_every_observation_and_the_push() -> None:
+    """CartPole-v1 is symmetric under x → −x (``mirrored``: all four observations flip) with the push reversed
+    (left ↔ right): from the mirrored state the mirrored action steps, for 200 steps, to the mirrored state with the
+    same reward and the same terminations, so ``fql``'s ``symmetry=q`` may tie Q(x, a) to Q(−x, 1 − a)."""
+    game = CartPole()
+    state = game.reset(rng.learner_keys(0, 64), torch.zeros(64, dtype=torch.int64))
+    mirror = game.initial_state(-game.physical(state))
+    assert game.mirrored() == (True, True, True, True)
+    for step in range(200):
+        action = (rng.uniform(rng.learner_keys(1, 64), 0, torch.full((64,), step), torch.float64) < 0.5).long()
+        ahead, mirrored = game.step(state, {"agent": action}), game.step(mirror, {"agent": 1 - action})
+        torch.testing.assert_close(game.observe(mirrored.state)["agent"], -game.observe(ahead.state)["agent"],
+                                   rtol=0, atol=1e-12)
+        assert torch.equal(mirrored.reward["agent"], ahead.reward["agent"])
+        assert torch.equal(mirrored.terminated, ahead.terminated) and torch.equal(mirrored.truncated, ahead.truncated)
+        state, mirror = ahead.state, mirrored.state

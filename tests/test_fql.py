@@ -13,6 +13,7 @@ from fuzzytorch import rng
 from fuzzytorch.agents import METHODS, FQLAgent, FQLConfig, Transition
 from fuzzytorch.agents.fql import linear_schedule
 from fuzzytorch.games.classic import CartPole, Pendulum
+from fuzzytorch.games.protocol import Box
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from fql_cartpole import greedy_returns, gymnasium_starts, train_cartpole
@@ -59,6 +60,7 @@ def test_rules_and_sets_come_from_the_spaces() -> None:
     ({"n_mfs": 0}, "method.n_mfs"),
     ({"policy": "softmax"}, "method.policy must be one of"),
     ({"initial_q": float("nan")}, "method.initial_q"),
+    ({"symmetry": "actor"}, "method.symmetry must be one of"),
 ])
 def test_bad_options_are_refused(options: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
@@ -72,6 +74,43 @@ def test_needs_a_discrete_action_space() -> None:
                  pendulum.action_space("agent"))
     with pytest.raises(ValueError, match="max_rules"):
         make(n_mfs=9)  # 9 ** 4 = 6561 rules
+
+
+def test_symmetry_ties_each_q_value_to_its_mirror_image() -> None:
+    """``symmetry=q``: after learning from transitions of one side only (every observation's θ > 0), Q(x, a) =
+    Q(−x, 1 − a) everywhere (to rounding of the firing), the q-values equal their mirrored pairs (rule R−1−i,
+    action 1−a) bit for bit, and each update is the mean of the plain update's gradient and its mirror's: the
+    plain agent's first update's change, averaged with itself mirrored."""
+    plain, tied = make(learners=3), make(learners=3, symmetry="q")
+    obs = observations(3).abs()  # one side of the mirror only
+    next_obs = observations(3, seed=2).abs()
+    t = Transition(obs, torch.tensor([0, 1, 1]), torch.tensor([0, 1, 1]), torch.ones(3, dtype=torch.float64),
+                   next_obs, torch.tensor([False, True, False]), torch.zeros(3, dtype=torch.bool),
+                   torch.ones(3, dtype=torch.bool))
+    start = plain.begin_episode(plain.state(), torch.ones(3, dtype=torch.bool), torch.ones(3, dtype=torch.int64))
+    after_plain, _ = plain.learn(start, t)
+    state = tied.begin_episode(tied.state(), torch.ones(3, dtype=torch.bool), torch.ones(3, dtype=torch.int64))
+    after, _ = tied.learn(state, t)
+    change = after_plain["fis.consequents"] - start["fis.consequents"]
+    torch.testing.assert_close(after["fis.consequents"] - state["fis.consequents"],
+                               0.5 * (change + change.flip(1, 2)), rtol=1e-12, atol=1e-12)
+    for _ in range(20):
+        after, _ = tied.learn(after, t)
+    q = after["fis.consequents"]
+    assert torch.equal(q, q.flip(1, 2)) and not torch.equal(q, torch.full_like(q, 100.0))
+    x = observations(3, seed=5).unsqueeze(1)
+    torch.testing.assert_close(tied.q_values(after, tied.firing(after, x)),
+                               tied.q_values(after, tied.firing(after, -x)).flip(-1), rtol=1e-12, atol=1e-10)
+    clear = tied.q_values(after, tied.firing(after, x)).diff(dim=-1).squeeze(-1).abs() > 1e-9  # no near tie
+    assert bool(clear.any()) and torch.equal(tied.greedy(after, x)[clear], 1 - tied.greedy(after, -x)[clear])
+
+
+def test_symmetry_needs_sets_symmetric_about_zero() -> None:
+    lopsided = Box(("x", "y"), (-1.0, 0.0), (1.0, 2.0))
+    with pytest.raises(ValueError, match="method.symmetry=q needs every input's sets symmetric about 0"):
+        FQLAgent(FQLConfig(symmetry="q", n_mfs=3), 2, rng.learner_keys(0, 2), 10, lopsided, ACTION_SPACE)
+    FQLAgent(FQLConfig(symmetry="q", n_mfs=3), 2, rng.learner_keys(0, 2), 10, Box(("x", "y"), (-1.0, -2.0),
+                                                                                   (1.0, 2.0)), ACTION_SPACE)
 
 
 def _q_table(learners: int, seed: int = 3) -> torch.Tensor:

@@ -50,6 +50,7 @@ from fuzzytorch.nn import TSK
 from fuzzytorch.optim import Traces, td_lambda
 
 POLICIES = ("q", "vote")
+SYMMETRIES = ("none", "q")
 
 
 @dataclass
@@ -72,6 +73,12 @@ class FQLConfig:
         bootstrap_on_truncation: at the time limit, bootstrap from V(x') (the limit is not a state of the game);
             False treats it as terminal.
         max_rules: refuse a grid of more rules than this (see :class:`~fuzzytorch.nn.TSK`).
+        symmetry: "none" (default), or "q": the Q-function is made symmetric under the game's mirror, which flips
+            the sign of every observation and reverses the actions (CartPole: left <-> right),
+            ``Q(x, a) = Q(−x, A−1−a)``: the q-values are tied in mirrored pairs (rule ``i``, action ``a``) ~ (rule
+            ``R−1−i``, action ``A−1−a``) — on a grid whose sets are symmetric about 0 rule ``R−1−i`` is rule ``i``
+            mirrored — and each update's gradient is the mean of the transition's and its mirror image's, so a
+            learner learns both sides from either.
     """
 
     name: str = "fql"
@@ -86,6 +93,7 @@ class FQLConfig:
     initial_q: float | None = None
     bootstrap_on_truncation: bool = True
     max_rules: int = 4096
+    symmetry: str = "none"
 
     def __post_init__(self) -> None:
         p = "method"
@@ -95,6 +103,7 @@ class FQLConfig:
             check_range(p, name, getattr(self, name), 0, 1)
         check_range(p, "n_mfs", self.n_mfs, 1, 100)
         check_choice(p, "policy", self.policy, POLICIES)
+        check_choice(p, "symmetry", self.symmetry, SYMMETRIES)
         check_range(p, "max_rules", self.max_rules, 1, None)
         if self.initial_q is not None and not math.isfinite(self.initial_q):
             raise ValueError(f"{p}.initial_q must be a finite number or null, got {self.initial_q!r}")
@@ -168,6 +177,11 @@ class FQLAgent(Agent):
                        input_names=names, output_names=list(action_space.names or
                                                              (f"q{j}" for j in range(self.n_actions))),
                        max_rules=cfg.max_rules, dtype=dtype, device=device)
+        if cfg.symmetry == "q":
+            centers = self.fis.antecedent.centers.detach()  # (L, N, M): rule R-1-i is rule i mirrored only if
+            if not torch.allclose(centers, -centers.flip(-1), atol=1e-12):  # each input's sets are symmetric
+                raise ValueError("method.symmetry=q needs every input's sets symmetric about 0 (ranges [-a, a]), "
+                                 f"got ranges {observation_space.ranges()}")
         self.trace = Traces([("consequents", self.fis.consequents)])
         zeros = torch.zeros(learners, dtype=dtype, device=device)
         self.register_buffer("keys", keys.to(device=device, dtype=torch.int64).view(learners).clone())
@@ -233,6 +247,8 @@ class FQLAgent(Agent):
         final = t.terminated if cfg.bootstrap_on_truncation else t.terminated | t.truncated
         td_error = t.reward + cfg.gamma * torch.where(final, torch.zeros_like(next_value), next_value) - q_sa
         grad = firing[:, 0].unsqueeze(-1) * action.unsqueeze(1)  # ∂Q(x_t, a_t)/∂q: φ_i(x_t) at [i, a_t]
+        if cfg.symmetry == "q":  # Q(x, a) = ½ Σ_i φ_i(x) (q[i, a] + q[R−1−i, A−1−a]): its gradient
+            grad = 0.5 * (grad + grad.flip(1, 2))
         update = t.active & torch.isfinite(td_error)  # a non-finite TD error is reported, never applied
         params, traces = td_lambda({"consequents": q}, {"consequents": grad}, td_error, state["lr"],
                                    cfg.gamma * cfg.lam, traces=sub(state, "trace"), active=update)

@@ -451,6 +451,10 @@ class CartPole(_ClassicControl):
         self._check_role(role)
         return Discrete(2, ("left", "right"))
 
+    def mirrored(self, role: str = ROLE) -> tuple[bool, ...]:
+        """The mirror ``x → −x`` flips every observation, and the push (left ↔ right: ``fql``'s symmetry=q)."""
+        return self._check_role(role) or (True, True, True, True)
+
     def initial_state(self, physical: Tensor, steps: Tensor | int = 0) -> CartPoleState:
         """Games at the physical state ``(*B, 4)`` ``[x, ẋ, θ, θ̇]`` (Gymnasium's ``env.unwrapped.state``),
         ``steps`` steps into their episode."""
@@ -487,10 +491,7 @@ class CartPole(_ClassicControl):
             theta = theta + self.tau * theta_dot
         terminated = ((x < -self.x_threshold) | (x > self.x_threshold)
                       | (theta < -self.theta_threshold_radians) | (theta > self.theta_threshold_radians))
-        if self.sutton_barto_reward:
-            reward = -terminated.to(x.dtype)
-        else:
-            reward = torch.ones_like(x)
+        reward = -terminated.to(x.dtype) if self.sutton_barto_reward else torch.ones_like(x)
         steps, truncated = self._ends(state, terminated)
         return StepResult(CartPoleState(x, x_dot, theta, theta_dot, steps), {ROLE: reward}, terminated, truncated,
                           {ROLE: action})
