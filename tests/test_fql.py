@@ -107,7 +107,7 @@ def test_symmetry_ties_each_q_value_to_its_mirror_image() -> None:
 
 def test_symmetry_needs_sets_symmetric_about_zero() -> None:
     lopsided = Box(("x", "y"), (-1.0, 0.0), (1.0, 2.0))
-    with pytest.raises(ValueError, match="method.symmetry=q needs every input's sets symmetric about 0"):
+    with pytest.raises(ValueError, match=r"method\.symmetry=q needs every input's sets symmetric about 0"):
         FQLAgent(FQLConfig(symmetry="q", n_mfs=3), 2, rng.learner_keys(0, 2), 10, lopsided, ACTION_SPACE)
     FQLAgent(FQLConfig(symmetry="q", n_mfs=3), 2, rng.learner_keys(0, 2), 10, Box(("x", "y"), (-1.0, -2.0),
                                                                                    (1.0, 2.0)), ACTION_SPACE)
@@ -227,6 +227,16 @@ def test_learns_cartpole_quickly() -> None:
     assert greedy.median() > 100 and greedy.min() > 50
 
 
+@pytest.mark.learning
+def test_the_mirror_tied_q_function_learns_cartpole_faster() -> None:
+    """``symmetry=q`` (CartPole's default) at the reduced budget above: every transition teaches both sides of the
+    mirror (measured: a median greedy return of 449 and 5 of 8 above 400, against 169 and 1 of 8 without it, the
+    same seeds)."""
+    agent, state, _ = train_cartpole(8, 100, ticks=1500, n_mfs=3, lr_start=0.1, lr_end=0.01, symmetry="q")
+    greedy = greedy_returns(agent, state, gymnasium_starts(20)).mean(1)
+    assert greedy.median() > 300 and int((greedy > 400).sum()) >= 3
+
+
 @pytest.mark.slow
 @pytest.mark.learning
 def test_learns_cartpole() -> None:
@@ -296,8 +306,8 @@ def test_the_report_shows_the_median_learners_rules_and_its_policy_over_theta_an
     assert f"median learner ({k}, final return {results['final_returns'][k]:.1f})" in text
     assert "| theta \\ theta_dot | N | Z | P |" in text and "x Z, x_dot Z" in text
     for i, label in enumerate("NZP"):  # row theta = label: x, x_dot at Z (index 1)
-        cells = [f"{['left', 'right'][int(q[1, 1, i, j].argmax())]} ({q[1, 1, i, j, 0]:.1f} / "
-                 f"{q[1, 1, i, j, 1]:.1f})" for j in range(3)]
+        cells = [f"{['left', 'right', 'tie'][int(q[1, 1, i, j].argmax()) if q[1, 1, i, j].diff() != 0 else 2]} "
+                 f"({q[1, 1, i, j, 0]:.2f} / {q[1, 1, i, j, 1]:.2f})" for j in range(3)]
         assert f"| {label} | " + " | ".join(cells) + " |" in text
     with open(tmp_path / "report" / "rules.csv") as f:
         rows = list(csv.DictReader(f))

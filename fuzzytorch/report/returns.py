@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fuzzytorch.games.protocol import Discrete
+
 
 def median_learner(returns: list[float | None]) -> int:
     """The index of the learner whose final return is the median one (the lower middle for an even count)."""
@@ -131,10 +133,12 @@ def q_rule_table(agent, k: int, pair: tuple[int, int], csv_path: Path) -> list[s
             index = [m // 2 for m in counts]
             index[a], index[b] = i, j
             values = q[tuple(index)]
-            cells.append(f"{actions[int(values.argmax())]} ({' / '.join(f'{v:.1f}' for v in values.tolist())})")
+            best = actions[int(values.argmax())] if bool((values < values.max()).any()) else "tie"
+            cells.append(f"{best} ({' / '.join(f'{v:.2f}' for v in values.tolist())})")
         lines.append(f"| {labels[a][i]} | " + " | ".join(cells) + " |")
     middle = ", ".join(f"{names[i]} {labels[i][counts[i] // 2]}" for i in rest)
-    return [*lines, "", f"(Each cell: the rule's greedy action and its q-values ({' / '.join(actions)}); "
+    return [*lines, "", f"(Each cell: the rule's greedy action (tie: equal q-values) and its q-values "
+            f"({' / '.join(actions)}); "
             + (f"{middle}; " if middle else "") + f"all {fis.n_rules} rules in [rules.csv](rules.csv).)"]
 
 
@@ -151,7 +155,10 @@ def _policy_plot(trainer, role: str, k: int, path: Path) -> list[str]:
     figure, axis = plt.subplots(figsize=(5, 4))
     mesh = axis.pcolormesh(xs.numpy(), ys.numpy(), action.reshape(xs.shape).double().numpy(), shading="auto",
                            cmap="coolwarm")
-    figure.colorbar(mesh, label="greedy action")
+    bar = figure.colorbar(mesh, label="greedy action")
+    actions = trainer.game.action_space(role)
+    if isinstance(actions, Discrete) and actions.names:  # a discrete action: its names at its indices
+        bar.set_ticks(range(actions.n), labels=list(actions.names))
     names = space.names
     axis.set(xlabel=names[pair[0]], ylabel=names[pair[1]], title=f"learner {k}")
     figure.tight_layout()
