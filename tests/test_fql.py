@@ -270,16 +270,17 @@ def test_the_trainer_trains_as_fuzzy_q_learnings_own_loop() -> None:
 @pytest.mark.slow
 @pytest.mark.learning
 def test_train_py_meets_gymnasiums_threshold_on_cartpole(tmp_path) -> None:
-    """``python train.py game=cartpole learners=16`` (its defaults: fuzzy Q-learning, 300 episodes, compiled),
-    scored by Gymnasium's own CartPole-v1 over its 100 seeded starts: measured, a median of 492 and 9 of the 16
-    final controllers at Gymnasium's 475 (README, "Other environments"; the aim of 12 of 16 is not met)."""
+    """``python train.py game=cartpole learners=16`` (its defaults: fuzzy Q-learning with its Q-function tied under
+    the mirror, 300 episodes, compiled), scored by Gymnasium's own CartPole-v1 over its 100 seeded starts: measured,
+    16 of 16 final controllers at Gymnasium's 475, median 500.0 [497.2, 500.0] (README, "Other environments"; the
+    aim is 12 of 16; without the mirror 9 of 16)."""
     from conftest import compose
 
     from fuzzytorch.training import run
 
     results = run(compose(["game=cartpole", "learners=16", "train.compile=true", "train.progress=false"]), tmp_path)
     final = results["final_returns"]
-    assert len(final) == 16 and sum(r >= 475 for r in final) >= 8 and sorted(final)[7] >= 475
+    assert len(final) == 16 and sum(r >= 475 for r in final) >= 12 and sorted(final)[7] >= 475
 
 
 def test_the_report_shows_the_median_learners_rules_and_its_policy_over_theta_and_theta_dot(tmp_path) -> None:

@@ -9,6 +9,8 @@
 # Input sets: n_mfs Gaussian sets per observation input over the observation space's ranges (its typical
 # ranges where Gymnasium's bounds are infinite); q-values start optimistic at 1 / (1 - gamma).
 # alpha and epsilon: linear over the episodes from *_start (episode 1) to *_end (the last).
+# symmetry=q (game=cartpole's default): Q(x, a) = Q(-x, A-1-a), the q-values tied under the game's mirror (which
+# must flip every observation and reverse the actions; refused on a game without a mirror).
 defaults:
   - base_fql
   - _self_

@@ -15,6 +15,8 @@ normalised firing strengths (eq. (12) of the layers, :class:`fuzzytorch.nn.TSK`)
         V(x) = max_j Q(x, j)
     Δ = r_{t+1} + γ V(x_{t+1}) − Q(x_t, a_t)          V(x_{t+1}) = 0 where the game terminated
     e ← γλ e + ∂Q(x_t, a_t)/∂q  (φ_i(x_t) at [i, a_t]);   q ← q + α Δ e           (fuzzytorch.optim.td_lambda)
+    symmetry="q" (the game's mirror flips every observation and reverses the actions, e.g. CartPole's x → −x):
+        Q(x, a) = ½ Σ_i φ_i(x) (q[i, a] + q[R−1−i, A−1−a])   (= Q(−x, A−1−a); ∂Q/∂q: the mean of the two gradients)
 
 Jouffe's global action is the firing-weighted combination of the rules' choices; for a discrete set it is the
 action with the largest firing-weighted vote (for two actions ±1, the sign of ``Σ_i φ_i c_i``).  Jouffe credits
@@ -32,6 +34,15 @@ velocities' sets over ±2 / ±2.5 instead of the observation space's ±3 / ±3.5
 optimistic at ``1 / (1 − γ)`` (the return of a reward of 1 forever: every update lowers the tried action, so the
 other is tried next), γ = 0.99 (a horizon of ~100 steps), λ = 0.8, ε from 0.1 to 0 linearly over the episodes
 (the final controller is the greedy one), a time limit bootstrapped (it is not a state of the game).
+
+CartPole's default (``conf/tuning/cartpole_fql.yaml``) adds ``symmetry="q"``.  Without it the final greedy
+controllers swing from one evaluation to the next: scored every 25 episodes over Gymnasium's 100 starts (seeds 0-31,
+eagerly), most learners alternate between 500 and 150-300 all through training, and the failing final ones drift
+off one side of the track or let the pole fall to one side — a policy lopsided where the game is not.  Tied
+under the mirror, every transition teaches both sides: on seeds 16-47 (disjoint from the 0-15 that the README
+reports), 32 of 32 final controllers reached 475 (each of the last four evaluations, episodes 225-300, ≥ 496),
+against 13 of 16 on seeds 16-31 without it.  The one other candidate tried there, q-values starting at 0 instead
+of optimistic, reached 0 of 32 (greedy returns of 9: the first action tried rises and is never left).
 """
 
 from __future__ import annotations
