@@ -217,12 +217,12 @@ def test_act_and_learn_trace_into_one_graph() -> None:
 
 @pytest.mark.learning
 def test_learns_cartpole_quickly() -> None:
-    """Reduced budget: 8 learners with 3 sets per input (81 rules) and α from 0.1, 1,500 ticks (20-35 episodes
-    each). A random policy lasts ~22 steps, the untrained greedy one (every q-value equal: always the first
-    action) ~9; the greedy controllers after 1,500 ticks last far longer (measured: a median of 146, every one
-    above 110)."""
+    """Reduced budget: 8 learners with 3 sets per input (81 rules) and α from 0.1, 1,500 ticks (measured: 8-34
+    episodes each; a learner that balances for 500 steps early plays fewer). A random policy lasts ~22 steps, the
+    untrained greedy one (every q-value equal: always the first action) ~9; the greedy controllers after 1,500
+    ticks last far longer (measured: a median of 169, every one above 85)."""
     agent, state, returns = train_cartpole(8, 100, ticks=1500, n_mfs=3, lr_start=0.1, lr_end=0.01)
-    assert bool(((returns > 0).sum(1) >= 10).all())
+    assert bool(((returns > 0).sum(1) >= 5).all())
     greedy = greedy_returns(agent, state, gymnasium_starts(20)).mean(1)
     assert greedy.median() > 100 and greedy.min() > 50
 
@@ -262,7 +262,8 @@ def test_the_trainer_trains_as_fuzzy_q_learnings_own_loop() -> None:
     trainer = Trainer(cfg)
     while bool(trainer.running.any()):
         trainer.step()
-    _, state, returns = train_cartpole(3, 4, n_mfs=3, lr_start=0.1)
+    assert cfg.method.symmetry == "q"  # CartPole's default: the mirror-tied Q-function
+    _, state, returns = train_cartpole(3, 4, n_mfs=3, lr_start=0.1, symmetry="q")
     assert torch.equal(torch.from_numpy(trainer.returns), returns)
     assert torch.equal(trainer.agents["agent"].state()["fis.consequents"], state["fis.consequents"])
 
