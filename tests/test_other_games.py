@@ -28,7 +28,7 @@ def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
 
     assert chosen(["game=pendulum"]) == ("qlfis_robust", 7, 1.0, 0.99, "actor", 1000)
     assert chosen(["game=mountain_car_continuous"]) == ("qlfis_robust", 5, 0.5, 0.99, "none", 200)
-    assert chosen(["game=cartpole"]) == ("fql", 5, None, 0.99, None, 300)
+    assert chosen(["game=cartpole"]) == ("fql", 5, None, 0.99, "q", 300)
     assert chosen(["game=pendulum", "method=facl"]) == ("facl", 3, 0.5, 0.98, None, 1000)
     assert chosen(["game=pendulum", "method=rgfacl", "method.gamma=0.9"]) == ("rgfacl", 3, 0.08, 0.9, None, 1000)
     assert chosen(["game=mountain_car_continuous", "method.n_mfs=4"])[:2] == ("qlfis_robust", 4)
