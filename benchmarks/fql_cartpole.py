@@ -1,7 +1,8 @@
 """Fuzzy Q-learning on CartPole-v1: train learners on the batched CartPole, score their greedy controllers.
 
-    python benchmarks/fql_cartpole.py                          # 16 learners x 300 episodes, the defaults
+    python benchmarks/fql_cartpole.py                          # 16 learners x 300 episodes, FQLConfig's defaults
     python benchmarks/fql_cartpole.py --episodes 100 method.policy=vote method.n_mfs=5
+    python benchmarks/fql_cartpole.py --seed 16 --learners 32 method.symmetry=q   # game=cartpole's default
 
 Each learner's final greedy controller plays Gymnasium's 100 seeded starts (``reset(seed=10_000 + i)``'s
 ``env.unwrapped.state``) in the batched CartPole, which steps as Gymnasium's own env does to float64 rounding
