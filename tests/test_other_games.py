@@ -26,7 +26,7 @@ def test_a_game_yaml_chooses_its_method_and_a_command_line_method_wins():
         return m.name, m.n_mfs, getattr(m, "exploration_std", None), m.gamma, getattr(m, "symmetry", None), \
             cfg.train.episodes
 
-    assert chosen(["game=pendulum"]) == ("qlfis_robust", 7, 1.0, 0.99, "actor", 1000)
+    assert chosen(["game=pendulum"]) == ("qlfis_robust", 3, 1.0, 0.99, "actor", 1000)
     assert chosen(["game=mountain_car_continuous"]) == ("qlfis_robust", 5, 0.5, 0.99, "none", 200)
     assert chosen(["game=cartpole"]) == ("fql", 5, None, 0.99, "q", 300)
     assert chosen(["game=pendulum", "method=facl"]) == ("facl", 3, 0.5, 0.98, None, 1000)
@@ -107,9 +107,9 @@ def test_train_py_plays_cartpole_with_fuzzy_q_learning_scored_by_gymnasium(tmp_p
                                                             ("mountain_car_continuous", 90.0, 12)])
 def test_train_py_meets_the_targets_on_the_continuous_games(tmp_path, game, threshold, passing):
     """``python train.py game=<game> learners=16`` (each game's default method and budget, compiled), scored by
-    Gymnasium's own env: Pendulum-v1's median final return at least -200 (``passing`` None; measured: -152.6,
-    every learner above -195), MountainCarContinuous-v0's final controllers at least 12 of 16 at 90 (measured: 16
-    of 16, 94.0-94.7)."""
+    Gymnasium's own env: Pendulum-v1's median final return at least -200 (``passing`` None; measured with its 27
+    rules: -179.1, 10 of 16 above -200), MountainCarContinuous-v0's final controllers at least 12 of 16 at 90
+    (measured: 16 of 16, 94.0-94.7)."""
     results = run(compose([f"game={game}", "learners=16", "train.compile=true", "train.progress=false"]), tmp_path)
     final = results["final_returns"]
     assert len(final) == 16
