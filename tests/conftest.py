@@ -6,11 +6,19 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# The suite's compiled chunks go to a cache of its own, not the user's (~/.cache/fuzzytorch/compiled), whose
+# packages the tests' configurations would otherwise push out; kept between runs of the suite (a private directory
+# of this user under the system's temporary directory, checked like any cache: fuzzytorch/training/compile_cache.py)
+# unless FUZZYTORCH_COMPILE_CACHE is set.  Subprocesses (train.py) inherit it.
+os.environ.setdefault("FUZZYTORCH_COMPILE_CACHE", os.path.join(
+    tempfile.gettempdir(), f"fuzzytorch-test-compile-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"))
 
 
 def eager_unless_asked(overrides: list[str], keep: tuple[str, ...] = ("train.compile=",)) -> list[str]:

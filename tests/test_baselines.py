@@ -440,7 +440,7 @@ def test_a_run_checkpointed_with_dense_traces_resumes(small_overrides):
 
 
 # ---------------------------------------------------------------------------------------------- compiled, in place
-def test_the_engine_keeps_the_q_table_and_its_trace_apart_from_the_carry():
+def test_the_packer_keeps_the_q_table_and_its_trace_apart_from_the_carry():
     """The cheap check of the test below: of Q(λ)'s state, the table and the trace's values and cells (at least
     APART values a learner) are left out of the packed carry and given back as they are."""
     from fuzzytorch.training.engine import APART, Packer
@@ -459,7 +459,7 @@ def test_the_engine_keeps_the_q_table_and_its_trace_apart_from_the_carry():
 
 
 @pytest.mark.slow
-def test_the_compiled_engine_updates_the_q_table_in_place_and_matches_the_eager_one(small_overrides):
+def test_the_compiled_engine_with_the_q_table_apart_matches_the_eager_one(small_overrides):
     """The compiled loop does not carry the 525-cell table and its trace (copied whole every tick) but updates them
     where they lie; a compiled chunk of 24 ticks is the eager one's to rounding (the same visits, captures, cells)."""
     base = ["method=qlearning", "learners=2", "train.episodes=1", "eval.every=0", "train.chunk=24", *small_overrides]

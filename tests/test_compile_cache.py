@@ -65,7 +65,9 @@ def test_a_cache_directory_inside_a_directory_anyone_can_write_is_refused(tmp_pa
     cache_env(open_to_all / "cache")
     with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
         assert compile_cache.cache_directory() is None
-    assert "writable by every user" in caplog.text
+    assert "writable by other users" in caplog.text
+    os.chmod(open_to_all, 0o770)  # a group's members could swap it too
+    assert compile_cache.cache_directory() is None
     os.chmod(open_to_all, 0o1777)  # sticky, as /tmp: only the owner may move an entry
     assert compile_cache.cache_directory() == open_to_all / "cache"
 
@@ -89,7 +91,7 @@ def test_the_key_names_the_configuration_the_inputs_and_the_options():
 
 
 @pytest.mark.parametrize("damage", ["garbage", "checksum", "other key", "link", "path in the record"])
-def test_a_bad_package_is_reported_removed_and_compiled_again(tmp_path, cache_env, caplog, damage):
+def test_a_bad_package_is_reported_removed_and_not_loaded(tmp_path, cache_env, caplog, damage):
     directory = cache_env(tmp_path / "cache")
     directory.mkdir(mode=0o700)
     key = "f" * 40

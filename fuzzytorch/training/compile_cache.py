@@ -101,12 +101,14 @@ def _make_private(path: Path) -> None:
         except FileExistsError:
             pass
     _check_private(path)
-    for parent in path.parents:  # nobody else may move the directory away or swap it for a link of theirs
+    # nobody else may move the directory away or swap it for a link of theirs: every parent, of the path as given
+    # and of the path it resolves to, is this user's or root's, and none that others may write lacks the sticky bit
+    for parent in {*path.parents, *Path(os.path.realpath(path)).parents}:
         info = os.stat(parent)
         if hasattr(os, "getuid") and info.st_uid not in (0, os.getuid()):
             raise OSError(f"{parent} belongs to another user")
-        if info.st_mode & stat.S_IWOTH and not info.st_mode & stat.S_ISVTX:
-            raise OSError(f"{parent} is writable by every user")
+        if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not info.st_mode & stat.S_ISVTX:
+            raise OSError(f"{parent} is writable by other users")
 
 
 def _check_private(path: Path) -> None:
@@ -145,37 +147,84 @@ def _environment() -> str:
         compiler += f":{info.st_size}:{info.st_mtime_ns}" if info else ""
     except OSError:
         pass
-    return repr((torch.__version__, sys.version, platform.machine(), torch.backends.cpu.get_cpu_capability(),
-                 model, flags, compiler, FORMAT))
+    inductor_env = sorted((k, v) for k, v in os.environ.items() if k.startswith(("TORCHINDUCTOR_", "TORCH_COMPILE")))
+    return repr((torch.__version__, torch.version.git_version, sys.version, platform.machine(),
+                 torch.backends.cpu.get_cpu_capability(), model, flags, compiler, inductor_env, FORMAT))
 
 
-def _module_sources(names: Sequence[str]) -> str:
-    """A hash of the source files of the modules ``names`` and of every loaded ``fuzzytorch`` module."""
+# Inductor's global settings that change the CPU code it generates (besides the options the engine passes), read
+# where this process set them (a user's or a test's ``torch._inductor.config``).
+INDUCTOR_SETTINGS = ("cpp.simdlen", "cpp.vec_isa_ok", "cpp.enable_floating_point_contract_flag",
+                     "cpp.enable_unsafe_math_opt_flag", "cpp.dynamic_threads", "cpp.max_horizontal_fusion_size",
+                     "cpp.fallback_scatter_reduce_sum", "fallback_random", "emulate_precision_casts", "freezing",
+                     "max_fusion_size", "aggressive_fusion", "epilogue_fusion", "pattern_matcher")
+
+
+def _inductor_config() -> str:
+    """The :data:`INDUCTOR_SETTINGS` this process changed from their defaults ("" if none, or if
+    ``torch._inductor.config`` was never imported: it is not imported for this, its import takes seconds)."""
+    config = sys.modules.get("torch._inductor.config")
+    if config is None:
+        return ""
+    changed = []
+    try:
+        values = config.get_config_copy()
+    except Exception:
+        return ""
+    for name in INDUCTOR_SETTINGS:
+        try:
+            value, default = values[name], config._config[name].default
+        except Exception:  # torch's private config API moved: the options passed are the key's only settings
+            continue
+        if value != default:
+            changed.append((name, repr(value)))
+    return repr(changed) if changed else ""
+
+
+def _module_sources(names: Sequence[str]) -> str | None:
+    """A hash of the source files of the modules ``names`` and of every loaded ``fuzzytorch`` module; None when
+    one of them has no source file (a class defined in a notebook, ``python -c`` or ``exec``) or its file changed
+    after this process started (the code running may not be the code on disk): such a chunk is not cached."""
     modules = {name for name in sys.modules if name == "fuzzytorch" or name.startswith("fuzzytorch.")}
     modules.update(names)
     digest = hashlib.sha256()
     for name in sorted(modules):
-        digest.update(f"{name}:{_source_digest(name, getattr(sys.modules.get(name), '__file__', None))}".encode())
+        source = _source_digest(name, getattr(sys.modules.get(name), "__file__", None))
+        if source is None:
+            return None
+        digest.update(f"{name}:{source}".encode())
     return digest.hexdigest()
 
 
+_STARTED = time.time()  # (this module is imported with the engine, before any chunk is compiled)
+
+
 @functools.cache
-def _source_digest(name: str, file: str | None) -> str:
-    """The hash of module ``name``'s source, read once a process: the code this process runs, even when the file
-    is edited while it runs."""
+def _source_digest(name: str, file: str | None) -> str | None:
+    """The hash of module ``name``'s source, read once a process; None without a source file, or for a file
+    modified after this process imported the engine."""
+    if name in sys.builtin_module_names:  # (``object``'s module, in every class's MRO)
+        return "builtin"
     if not file or not os.path.isfile(file):
-        return ""
+        return None
+    if os.stat(file).st_mtime > _STARTED:
+        log.info("engine: %s changed after this process started; its chunks are compiled without the cache", file)
+        return None
     with open(file, "rb") as source:
         return hashlib.sha256(source.read()).hexdigest()
 
 
-def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object], options: dict) -> str:
+def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object], options: dict) -> str | None:
     """The key of the package that compiles ``share`` for the inputs ``args``; ``objects`` (the game, the agents)
-    name the modules whose source enters the key besides fuzzytorch's own."""
+    name the modules whose source enters the key besides fuzzytorch's own.  None (compile, keep nothing) where a
+    module's source cannot vouch for the code (:func:`_module_sources`)."""
     modules = sorted({cls.__module__ for obj in objects for cls in type(obj).__mro__})
+    sources = _module_sources(modules)
+    if sources is None:
+        return None
     inputs = [(str(x.dtype), tuple(x.shape), tuple(x.stride()), str(x.device)) for x in args]
     text = repr((share, inputs, sorted(options.items()), torch.get_num_threads(), _environment(),
-                 _module_sources(modules)))
+                 _inductor_config(), sources))
     return hashlib.sha256(text.encode()).hexdigest()[:40]
 
 
@@ -197,7 +246,11 @@ def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key:
         COUNTS["built"] += 1
         loaded = _open(package, len(args))  # this process's own build, whatever another one writes meanwhile
         if directory is not None:
-            _keep(directory, key, package, len(args))
+            try:
+                _keep(directory, key, package, len(args))
+            except OSError as error:  # the build is good: only the next process compiles again
+                log.warning("engine: could not keep the compiled chunk in %s (%s: %s)", directory,
+                            type(error).__name__, error)
     return loaded
 
 
@@ -207,9 +260,8 @@ def _keep(directory: Path, key: str, package: Path, inputs: int) -> None:
     digest = _sha256(package)
     name = f"{key}.{digest[:16]}.pt2"
     os.replace(package, directory / name)  # a rename: never writes through a link planted at the target
-    meta = directory / f".{key}.{os.getpid()}.json.tmp"
-    with open(os.open(meta, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600), "w",
-              encoding="utf-8") as file:
+    handle, meta = tempfile.mkstemp(dir=directory, prefix=f".{key}.", suffix=".json.tmp")  # 0o600, O_EXCL
+    with open(handle, "w", encoding="utf-8") as file:
         json.dump({"key": key, "package": name, "sha256": digest, "inputs": inputs, "torch": torch.__version__},
                   file)
     os.replace(meta, directory / f"{key}.json")
@@ -233,7 +285,13 @@ def _export_and_compile(function: Callable[..., Tensor], args: Sequence[Tensor],
     start = time.perf_counter()
     # export and compile on copies: the chunk writes into its inputs, and this is not yet a call of it
     example = tuple(x.clone() for x in args)
-    with torch.random.fork_rng(devices=[]), warnings.catch_warnings():  # (a compile leaves torch's generator be)
+    from torch._inductor.runtime.cache_dir_utils import temporary_cache_dir
+
+    # inductor's own code cache (by default a shared /tmp/torchinductor_<user>, reused by content hash, created
+    # without an owner check) is a fresh private directory inside the build's: nothing planted there enters a package
+    with tempfile.TemporaryDirectory(dir=package.parent, prefix="inductor-") as private, \
+            temporary_cache_dir(private), torch.random.fork_rng(devices=[]), warnings.catch_warnings():
+        # (a compile leaves torch's generator be)
         warnings.filterwarnings("ignore", category=FutureWarning, message=".*LeafSpec")  # torch's own pickling
         program = torch.export.export(_Chunk(function), example, strict=False)
         exported = time.perf_counter()
@@ -297,8 +355,14 @@ def _open(package: Path, inputs: int) -> Callable[..., Tensor]:
 def _prune(directory: Path, orphan_age: float = 600.0) -> None:
     """Keep the records of the :data:`MAX_PACKAGES` most recently used keys and their packages; remove a package
     no record names once it is ``orphan_age`` seconds old (another process may be about to name it)."""
-    records = sorted((p for p in directory.glob("*.json") if p.is_file() and not p.is_symlink()),
-                     key=lambda p: p.stat().st_mtime, reverse=True)
+    def used(path: Path) -> float:
+        try:
+            return path.lstat().st_mtime
+        except OSError:  # removed meanwhile by another process
+            return 0.0
+
+    records = sorted((p for p in directory.glob("*.json") if p.is_file() and not p.is_symlink()), key=used,
+                     reverse=True)
     for old in records[MAX_PACKAGES:]:
         with contextlib.suppress(OSError):
             old.unlink()

@@ -300,14 +300,19 @@ class Engine:
         # (torch.compile's graph cache needs the loop marked cacheable; a loaded package needs nothing, not even
         # inductor's import)
         tracing = _cacheable_while_loop() if getattr(function, "loader", None) is None else contextlib.nullcontext()
+        # the leaves the loop writes in place, as they were: a call that fails after some ticks (an error raised by
+        # the compiled code, not by the compile) leaves none of them half-written for the retry or the eager ticks
+        apart = self._packer.apart(list(args[1:]))
+        saved = [leaf.clone() for leaf in apart]
         try:
             with tracing:
                 out = function(*args)
         except Exception as error:  # no C++ compiler, an op inductor cannot lower, …: the same ticks, eagerly
-            if self._packer.apart(list(args[1:])):
+            for leaf, old in zip(apart, saved, strict=True):
+                leaf.copy_(old)
+            if apart:
                 # torch 2.13 cannot trace a torch.func transform (a user's agent taking gradients by torch.func)
-                # in a loop body that writes in place: the same loop with every leaf carried (the compile raised
-                # before the loop ran, so nothing was written)
+                # in a loop body that writes in place: the same loop with every leaf carried
                 log.info("engine: the compile with the large leaves updated in place failed (%s); compiling with "
                          "every leaf carried", type(error).__name__)
                 self._packer = Packer(tree_unflatten(list(args[1:]), self._packer.spec), self.lanes)
