@@ -139,9 +139,9 @@ def test_pruning_keeps_the_recent_keys_and_removes_what_a_killed_process_left(tm
 
 @pytest.mark.slow
 def test_a_warm_start_is_the_fresh_compile_bit_for_bit(tmp_path, monkeypatch):
-    """Two processes of `python train.py`: the first compiles and keeps the package, the second loads it in well
-    under a second and plays the same run (every checkpoint tensor equal; only the times and torch's own global
-    generator, which no tick reads, differ)."""
+    """Two processes of `python train.py`: the first compiles and keeps the packages (the chunk, the greedy games),
+    the second loads them in well under a second and plays the same run (every checkpoint tensor equal; only the
+    times and torch's own global generator, which no tick reads, differ)."""
     monkeypatch.setenv(compile_cache.ENV, str(tmp_path / "cache"))
     overrides = ["learners=2", "train.episodes=3", "game.max_steps=150", "train.progress=false",
                  "train.compile=true"]
@@ -151,7 +151,8 @@ def test_a_warm_start_is_the_fresh_compile_bit_for_bit(tmp_path, monkeypatch):
     fresh, warm = read_results(tmp_path / "fresh"), read_results(tmp_path / "warm")
     assert fresh["engine"] == warm["engine"] == "compiled"
     assert warm["compile_time_s"] < 1.0 < fresh["compile_time_s"]
-    assert len(list((tmp_path / "cache").glob("*.pt2"))) == len(list((tmp_path / "cache").glob("*.json"))) == 1
+    # the chunk's package and the greedy games' (the selection games' 16 starts and the final evaluation's 4 share one)
+    assert len(list((tmp_path / "cache").glob("*.pt2"))) == len(list((tmp_path / "cache").glob("*.json"))) == 2
     a, b = (torch.load(tmp_path / name / "last.pt", weights_only=True)["trainer"] for name in ("fresh", "warm"))
     compared = 0
 

@@ -13,7 +13,8 @@ from conftest import compose
 from torch.utils._pytree import tree_flatten
 
 from fuzzytorch.games import PursuitEvasion, capture_times, classical_policies
-from fuzzytorch.training import Trainer, to_config
+from fuzzytorch.training import Trainer, compile_cache, to_config
+from fuzzytorch.training import greedy as greedy_module
 from fuzzytorch.training.greedy import GreedyGames, GreedyPolicy
 
 # The paper's classical times of case 1 (Table II): what the shared greedy tick must still play.
@@ -102,6 +103,24 @@ def test_learner_k_of_a_compiled_batch_plays_the_single_runs_selection_games_bit
         single = selection_play(perturbed_trainer(["game=case1"], learners=1, seed=4 + k))["pursuer"]
         for a, b in zip(leaves(batch), leaves(single), strict=True):
             assert torch.equal(a[k], b[0])
+
+
+def test_selection_games_loaded_from_the_compile_cache_score_what_the_fresh_build_scored(case_1_batch, monkeypatch):
+    """What a new process does: the greedy games' package read back from the cache directory (no export, no
+    compile) plays every game of the batch as the package this process built (or loaded) first, bit for bit;
+    tests/test_compile_cache.py does it across processes of ``python train.py``."""
+    if compile_cache.cache_directory() is None or compile_cache.os.environ.get(compile_cache.AOT_ENV) == "off":
+        pytest.skip("the compile cache or the ahead-of-time compile is off")
+    first = selection_play(case_1_batch)["pursuer"]
+    assert getattr(next(iter(case_1_batch.greedy._functions.values())), "loader", None) is not None  # a package
+    monkeypatch.setattr(greedy_module, "_SHARED", {})  # as in a new process
+    monkeypatch.setattr(case_1_batch.greedy, "_functions", {})
+    built, loaded = compile_cache.COUNTS["built"], compile_cache.COUNTS["loaded"]
+    again = selection_play(case_1_batch)["pursuer"]
+    assert (compile_cache.COUNTS["built"], compile_cache.COUNTS["loaded"]) == (built, loaded + 1)
+    assert int(first.terminated.sum()) > 0
+    for a, b in zip(leaves(first), leaves(again), strict=True):
+        assert torch.equal(a, b)
 
 
 @pytest.mark.slow

@@ -50,19 +50,24 @@ log = logging.getLogger("fuzzytorch")
 
 ENV = "FUZZYTORCH_COMPILE_CACHE"
 OFF = ("off", "0", "false", "no")
+# FUZZYTORCH_AOT=off: compile with torch.compile in every process instead (dynamo's tracing every time)
+AOT_ENV = "FUZZYTORCH_AOT"
 MAX_PACKAGES = 64
 FORMAT = 1  # bumped when what a package holds or how it is called changes
 COUNTS: Counter[str] = Counter()  # packages "built" and "loaded" by this process; dynamo's "export graphs"
 
 
+Output = Tensor | tuple[Tensor, ...]
+
+
 class _Chunk(torch.nn.Module):
     """``function`` as the module ``torch.export`` wants."""
 
-    def __init__(self, function: Callable[..., Tensor]) -> None:
+    def __init__(self, function: Callable[..., Output]) -> None:
         super().__init__()
         self.function = function
 
-    def forward(self, *args: Tensor) -> Tensor:
+    def forward(self, *args: Tensor) -> Output:
         return self.function(*args)
 
 
@@ -172,7 +177,9 @@ def _source_digest(name: str, file: str | None) -> str:
 def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object], options: dict) -> str:
     """The key of the package that compiles ``share`` for the inputs ``args``; ``objects`` (the game, the agents)
     name the modules whose source enters the key besides fuzzytorch's own."""
-    modules = sorted({cls.__module__ for obj in objects for cls in type(obj).__mro__})
+    modules = {cls.__module__ for obj in objects for cls in type(obj).__mro__}
+    modules.update(m for obj in objects if isinstance(m := getattr(obj, "__module__", None), str))  # a function's
+    modules = sorted(modules)
     inputs = [(str(x.dtype), tuple(x.shape), tuple(x.stride()), str(x.device)) for x in args]
     text = repr((share, inputs, sorted(options.items()), torch.get_num_threads(), _environment(),
                  _module_sources(modules)))
@@ -180,16 +187,37 @@ def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object]
 
 
 # ---------------------------------------------------------------------------------------------- load or compile
-def compiled_chunk(function: Callable[..., Tensor], args: Sequence[Tensor], key: str | None,
-                   options: dict) -> Callable[..., Tensor]:
-    """``function`` compiled for ``args`` (it returns one tensor and may write into its inputs): the package of
+def ahead_of_time(function: Callable[..., Output], args: Sequence[Tensor], share: Hashable | None,
+                  objects: Sequence[object], options: dict, what: str = "engine") -> Callable[..., Output] | None:
+    """``function`` exported and compiled by AOTInductor for ``args``, or loaded from the cache: what the engine's
+    chunks and the greedy games (:mod:`~fuzzytorch.training.greedy`) both compile through.
+
+    ``share`` says what ``function`` computes besides its inputs (a configuration; None: not kept, compiled into a
+    temporary directory), ``objects`` the objects whose modules' sources enter the key (:func:`cache_key`).  None
+    where ``FUZZYTORCH_AOT=off`` or the export or compile fail (a warning naming ``what``): the caller then compiles
+    just in time (``torch.compile``), and runs eagerly where that fails too."""
+    if os.environ.get(AOT_ENV, "").strip().lower() in OFF:
+        return None
+    try:
+        key = None if share is None else cache_key(share, args, objects, options)
+        return compiled_chunk(function, args, key, options)
+    except Exception as error:  # an op AOTInductor cannot export or lower: torch.compile may still
+        log.warning("%s: the ahead-of-time compile failed (%s: %s); compiling just in time", what,
+                    type(error).__name__, str(error).splitlines()[0] if str(error) else "")
+        return None
+
+
+def compiled_chunk(function: Callable[..., Output], args: Sequence[Tensor], key: str | None,
+                   options: dict) -> Callable[..., Output]:
+    """``function`` compiled for ``args`` (it returns a tensor or a tuple of tensors and may write into its
+    inputs): the package of
     ``key`` when the cache holds a good one, else exported, compiled, loaded and kept (when ``key`` and a cache
     directory are given).  Raises what the export or the compile raise."""
     directory = cache_directory() if key is not None else None
     if directory is not None:
         loaded = _load(directory, key, len(args))
         if loaded is not None:
-            log.info("engine: loaded the compiled chunk %s from %s", key, directory)
+            log.info("compile cache: loaded the package %s from %s", key, directory)
             return loaded
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as build:
         package = Path(build) / "chunk.pt2"
@@ -216,7 +244,7 @@ def _keep(directory: Path, key: str, package: Path, inputs: int) -> None:
     _prune(directory)
 
 
-def _build(function: Callable[..., Tensor], args: Sequence[Tensor], package: Path, options: dict) -> None:
+def _build(function: Callable[..., Output], args: Sequence[Tensor], package: Path, options: dict) -> None:
     from torch._dynamo.utils import counters
 
     graphs = counters["stats"]["unique_graphs"]
@@ -226,7 +254,7 @@ def _build(function: Callable[..., Tensor], args: Sequence[Tensor], package: Pat
         COUNTS["export graphs"] += counters["stats"]["unique_graphs"] - graphs
 
 
-def _export_and_compile(function: Callable[..., Tensor], args: Sequence[Tensor], package: Path,
+def _export_and_compile(function: Callable[..., Output], args: Sequence[Tensor], package: Path,
                         options: dict) -> None:
     import torch._inductor
 
@@ -239,11 +267,11 @@ def _export_and_compile(function: Callable[..., Tensor], args: Sequence[Tensor],
         exported = time.perf_counter()
         torch._inductor.aoti_compile_and_package(program, package_path=str(package),
                                                  inductor_configs=dict(options))
-    log.info("engine: exported in %.1f s, compiled by AOTInductor in %.1f s", exported - start,
+    log.info("compile cache: exported in %.1f s, compiled by AOTInductor in %.1f s", exported - start,
              time.perf_counter() - exported)
 
 
-def _load(directory: Path, key: str, inputs: int) -> Callable[..., Tensor] | None:
+def _load(directory: Path, key: str, inputs: int) -> Callable[..., Output] | None:
     """The package of ``key`` in ``directory``, loaded, or None (none there; a bad one is reported and removed)."""
     meta = directory / f"{key}.json"
     if not os.path.lexists(meta):
@@ -268,7 +296,7 @@ def _load(directory: Path, key: str, inputs: int) -> Callable[..., Tensor] | Non
         os.utime(meta)  # recently used: pruned last
         return loaded
     except Exception as error:  # any bad package is compiled again
-        log.warning("engine: the compiled chunk %s in %s cannot be used (%s: %s); compiling it again", key,
+        log.warning("compile cache: the package %s in %s cannot be used (%s: %s); compiling it again", key,
                     directory, type(error).__name__, error)
         for path in (meta, package):
             with contextlib.suppress(OSError, TypeError):
@@ -276,19 +304,23 @@ def _load(directory: Path, key: str, inputs: int) -> Callable[..., Tensor] | Non
         return None
 
 
-def _open(package: Path, inputs: int) -> Callable[..., Tensor]:
-    """The package's chunk as a function of its flat input tensors, returning its one output tensor."""
+def _open(package: Path, inputs: int) -> Callable[..., Output]:
+    """The package's function of its flat input tensors, returning its output (a tensor or a tuple of them)."""
     from torch.utils import _pytree as pytree
 
     loader = torch._C._aoti.AOTIModelPackageLoader(str(package), "model", False, 1, -1)
     in_spec, out_spec = (pytree.treespec_loads(spec) for spec in loader.get_call_spec())
-    if in_spec.num_leaves != inputs or out_spec.num_leaves != 1:
-        raise ValueError(f"its call spec takes {in_spec.num_leaves} inputs and gives {out_spec.num_leaves} outputs, "
-                         f"not {inputs} and 1")
+    if in_spec.num_leaves != inputs:
+        raise ValueError(f"its call spec takes {in_spec.num_leaves} inputs, not {inputs}")
+    if not (out_spec.is_leaf() or (out_spec.type is tuple and all(c.is_leaf() for c in out_spec.children()))):
+        raise ValueError("its call spec gives neither a tensor nor a tuple of tensors")
     run = loader.boxed_run
-
-    def chunk(*args: Tensor) -> Tensor:
-        return run(list(args))[0]
+    if out_spec.is_leaf():
+        def chunk(*args: Tensor) -> Output:
+            return run(list(args))[0]
+    else:
+        def chunk(*args: Tensor) -> Output:
+            return tuple(run(list(args)))
 
     chunk.loader = loader  # keeps the library loaded as long as the function lives
     return chunk

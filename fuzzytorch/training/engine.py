@@ -43,7 +43,6 @@ import contextlib
 import itertools
 import logging
 import math
-import os
 import time
 import types
 from collections.abc import Callable, Hashable, Iterator
@@ -64,8 +63,7 @@ log = logging.getLogger("fuzzytorch")
 COMPILE_OPTIONS = {"cpp_wrapper": True, "realize_opcount_threshold": 4, "realize_reads_threshold": 2}
 # The same for AOTInductor (whose wrapper is C++ always).
 AOT_OPTIONS = {key: value for key, value in COMPILE_OPTIONS.items() if key != "cpp_wrapper"}
-# FUZZYTORCH_AOT=off: compile with torch.compile in every process instead (dynamo's tracing every time)
-AOT_ENV = "FUZZYTORCH_AOT"
+AOT_ENV = compile_cache.AOT_ENV  # FUZZYTORCH_AOT=off: torch.compile in every process instead
 
 
 # The compiled code runs on a multiple of LANES learner lanes (padded with inactive copies): with the learners the
@@ -328,18 +326,11 @@ class Engine:
 
     def _ahead_of_time(self, args: tuple) -> Callable[..., Tensor] | None:
         """The chunk exported and compiled by AOTInductor, or loaded from the compile cache
-        (:mod:`~fuzzytorch.training.compile_cache`); None where that fails (then :meth:`_just_in_time`)."""
-        if os.environ.get(AOT_ENV, "").strip().lower() in compile_cache.OFF:
-            return None
+        (:func:`~fuzzytorch.training.compile_cache.ahead_of_time`); None where that fails (then
+        :meth:`_just_in_time`)."""
         tick = self._lanes_tick
-        try:
-            key = None if self.share is None else compile_cache.cache_key(
-                self.share, args, [tick.game, *tick.agents.values()], AOT_OPTIONS)
-            return compile_cache.compiled_chunk(self._chunk, args, key, AOT_OPTIONS)
-        except Exception as error:  # an op AOTInductor cannot export or lower: torch.compile may still
-            log.warning("engine: the ahead-of-time compile failed (%s: %s); compiling just in time",
-                        type(error).__name__, str(error).splitlines()[0] if str(error) else "")
-            return None
+        return compile_cache.ahead_of_time(self._chunk, args, self.share, [tick.game, *tick.agents.values()],
+                                           AOT_OPTIONS)
 
     def _just_in_time(self) -> Callable[..., Tensor]:
         """The chunk under ``torch.compile`` (dynamo traces it in every process; inductor's code is cached)."""

@@ -4,7 +4,9 @@ learners × all starts, compiled like the engine's ticks.
 Every evaluation plays :func:`~fuzzytorch.games.evaluation.greedy_step` (the one greedy tick of the package) over
 ``L × S`` games: eagerly (:func:`~fuzzytorch.games.evaluation.play_games`, ``train.compile=false``, a game that is
 not a torch function, a method trained outside the engine), or compiled: the tick inside ``torch.while_loop``,
-compiled by ``torch.compile(fullgraph=True, dynamic=False)`` into one call that plays every game to its end.
+one call that plays every game to its end, exported and compiled by AOTInductor through the engine's compile cache
+(:func:`~fuzzytorch.training.compile_cache.ahead_of_time`: a warm process loads the package, no tracing), else
+by ``torch.compile(fullgraph=True, dynamic=False)``, else eagerly (each fallback with a warning).
 
 **Batch invariance.**  The compiled games run on :func:`~fuzzytorch.training.engine.padded_lanes` ``(L)`` learner
 lanes × ``padded_lanes(S)`` starts (the padding: copies of learner 0 and of start 0, whose games are dropped), the
@@ -20,6 +22,7 @@ a plain function, compiled into the call.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections.abc import Callable, Hashable, Mapping
@@ -31,7 +34,8 @@ from torch.utils._pytree import tree_flatten, tree_map, tree_unflatten
 
 from fuzzytorch.agents.base import Agent, State
 from fuzzytorch.games.evaluation import Played, greedy_step, play_games, start_games
-from fuzzytorch.training.engine import COMPILE_OPTIONS, _cacheable_while_loop, _own_code, padded_lanes
+from fuzzytorch.training import compile_cache
+from fuzzytorch.training.engine import AOT_OPTIONS, COMPILE_OPTIONS, _cacheable_while_loop, _own_code, padded_lanes
 
 log = logging.getLogger("fuzzytorch")
 
@@ -116,7 +120,8 @@ class GreedyGames:
         start = tree_map(lambda x: _repeat(_pad(x, width), lanes), starts)
         state_leaves, state_spec = tree_flatten(states)
         carry, carry_spec = tree_flatten(start_games(game, start))
-        inputs, n = [*state_leaves, *carry], len(state_leaves)
+        # (contiguous: a package is compiled for its inputs' strides, which its key names)
+        inputs, n = [x.contiguous() for x in (*state_leaves, *carry)], len(state_leaves)
         # (the strategies by name and the game by value where shared: equal configurations play equal games)
         plays = (tuple(learned), max_steps, state_spec, carry_spec, tuple((x.shape, x.dtype) for x in inputs))
         key = ((id(game), tuple((role, id(p)) for role, p in sorted(strategies.items())), plays) if self.share is None
@@ -141,10 +146,17 @@ class GreedyGames:
                 return torch.while_loop(cond, body, (k, *leaves[n:]))[1:]
 
             log.info("greedy games: compiling %d learners x %d starts (%d lanes x %d)", L, S, lanes, width)
-            function = torch.compile(_own_code(games), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
             began = time.perf_counter()
+            # (kept across processes only where the games are named by value: a shared configuration)
+            function = compile_cache.ahead_of_time(
+                games, inputs, None if self.share is None else ("greedy games", key),
+                [game, *agents.values(), *strategies.values()], AOT_OPTIONS, "greedy games")
+            if function is None:
+                function = torch.compile(_own_code(games), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        # (torch.compile's graph cache needs the loop marked cacheable; a loaded package needs nothing)
+        tracing = _cacheable_while_loop() if getattr(function, "loader", None) is None else contextlib.nullcontext()
         try:
-            with _cacheable_while_loop():
+            with tracing:
                 out = function(*inputs)
         except Exception as error:  # as the engine: the same games, eagerly
             log.warning("greedy games: torch.compile failed (%s: %s); playing them eagerly", type(error).__name__,
