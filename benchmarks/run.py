@@ -14,7 +14,8 @@ Sections (``--only``):
 - ``compile``: the compile of one configuration cold (an empty compile cache), warm in a new process (the cache
   filled) and warm in the same process (a second trainer of the same shape, as in a sweep), wall seconds.
 - ``single``: ``python train.py`` (its defaults: one learner, 1000 episodes of case 1) as a whole process, cold and
-  warm cache, against the numpy yardstick (``benchmarks/numpy_qlfis.py``) doing the same work.
+  warm cache, wall and CPU seconds, against the numpy yardstick's whole process (``python
+  benchmarks/numpy_qlfis.py``) and against its same work timed inside it.
 - ``comparison``: the paper's comparison as ``bash scripts/comparison.sh`` (every learning method × cases 1–3, 32
   learners × 1000 episodes, and classical cases 1–2; two processes of one thread), from an empty compile cache,
   wall time against the numpy yardstick's one-learner 1000-episode run (``--comparison-episodes`` for fewer).
@@ -193,37 +194,53 @@ def section_compile(args: argparse.Namespace, cache: dict) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- one learner
-def _train_py(overrides: list[str], cache_dir: str) -> tuple[float, dict]:
+def _process(command: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """``command`` as a whole process: its wall seconds and CPU seconds (user + system, its children's included)."""
+    before = os.times()
+    start = time.perf_counter()
+    subprocess.run(command, env=env, check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    after = os.times()
+    return wall, (after.children_user - before.children_user) + (after.children_system - before.children_system)
+
+
+def _train_py(overrides: list[str], cache_dir: str) -> tuple[float, float, dict]:
     with tempfile.TemporaryDirectory(prefix="fuzzytorch-run-") as out:
-        env = cache_env(cache_dir)
-        start = time.perf_counter()
-        subprocess.run([sys.executable, str(ROOT / "train.py"), *overrides, f"hydra.run.dir={out}"], env=env,
-                       check=True, capture_output=True, text=True)
-        wall = time.perf_counter() - start
-        return wall, json.loads((Path(out) / "results.json").read_text())
+        wall, cpu = _process([sys.executable, str(ROOT / "train.py"), *overrides, f"hydra.run.dir={out}"],
+                             cache_env(cache_dir))
+        return wall, cpu, json.loads((Path(out) / "results.json").read_text())
 
 
 def section_single(args: argparse.Namespace, cache: dict) -> None:
     episodes = args.single_episodes
     overrides = [f"train.episodes={episodes}", "train.progress=false"]
-    print(f"\n## python train.py (one learner, {episodes} episodes of case 1), the whole process, against numpy")
+    print(f"\n## python train.py (one learner, {episodes} episodes of case 1), the whole process, against numpy "
+          f"(load average {os.getloadavg()[0]:.1f} at the start)")
     with tempfile.TemporaryDirectory(prefix="fuzzytorch-cache-") as cache_dir:
         runs = [("cold cache", *_train_py(overrides, cache_dir)), ("warm cache", *_train_py(overrides, cache_dir))]
-    for label, wall, results in runs:
+    # the yardstick as a whole process too: ``python benchmarks/numpy_qlfis.py`` (imports, its random numbers up
+    # front, 1000 episodes with the periodic selection games)
+    yard_wall, yard_cpu = _process([sys.executable, str(ROOT / "benchmarks" / "numpy_qlfis.py"),
+                                    "--episodes", str(episodes)], dict(os.environ))
+    print(f"  numpy yardstick, python benchmarks/numpy_qlfis.py --episodes {episodes}: {yard_wall:.1f} s in all "
+          f"({yard_cpu:.1f} s CPU)", flush=True)
+    for label, wall, cpu, results in runs:
         learning, compile_s, steps = results["learning_time_s"], results["compile_time_s"], results["steps"]
-        print(f"  python train.py, {label}: {wall:.1f} s in all = compile {compile_s:.1f} s + training "
-              f"{learning:.1f} s ({steps} steps, {learning / steps * 1e6:.1f} µs a step, episode ends included) + "
-              f"imports, selection games, final evaluation, logging {wall - learning - compile_s:.1f} s", flush=True)
+        print(f"  python train.py, {label}: {wall:.1f} s in all ({cpu:.1f} s CPU) = compile {compile_s:.2f} s + "
+              f"training {learning:.1f} s ({steps} steps, {learning / steps * 1e6:.1f} µs a step, episode ends "
+              f"included) + imports, selection games, final evaluation, logging {wall - learning - compile_s:.1f} s; "
+              f"library / numpy whole process: {wall / yard_wall:.2f} wall, {cpu / yard_cpu:.2f} CPU", flush=True)
     # The two implementations follow different (equally valid) trajectories after ~1000 ticks: the yardstick plays
     # the library's number of ticks, and its selection rounds are scaled to the library's.
-    steps = runs[-1][2]["steps"]
+    steps = runs[-1][3]["steps"]
     rec = NumpyQLFIS(case=1, episodes=episodes, eval_every=25).train(max_steps=steps)
     ticks = rec.seconds - rec.eval_seconds
     rounds = max(len(rec.selection_scores), 1)
     same_work = ticks + rec.eval_seconds / rounds * (episodes // 25)
     print(f"  numpy yardstick on the same work ({rec.steps} ticks, {episodes // 25} selection rounds): "
           f"{same_work:.1f} s ({ticks / rec.steps * 1e6:.1f} µs a step); library / numpy: "
-          + ", ".join(f"{label} {wall / same_work:.2f}" for label, wall, _ in runs), flush=True)
+          + ", ".join(f"{label} {wall / same_work:.2f}" for label, wall, _, _ in runs)
+          + f" (load average {os.getloadavg()[0]:.1f} at the end)", flush=True)
 
 
 # ---------------------------------------------------------------------------------------------- the comparison

@@ -106,7 +106,7 @@ def test_a_bad_package_is_reported_removed_and_compiled_again(tmp_path, cache_en
                                 "package": "../planted.pt2" if damage == "path in the record" else name}))
     with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
         assert compile_cache._load(directory, key, 2) is None
-    assert f"the compiled chunk {key}" in caplog.text and "compiling it again" in caplog.text
+    assert f"the package {key}" in caplog.text and "compiling it again" in caplog.text
     assert not meta.exists() and planted.read_bytes() == b"PK"  # a link is removed, never what it points to
     assert not os.path.lexists(package) or damage == "path in the record"
 

@@ -13,7 +13,9 @@ if TYPE_CHECKING:
 
 def _nanmedian(values: np.ndarray) -> float | None:
     values = values[np.isfinite(values)]
-    return float(np.median(values)) if values.size else None
+    if values.size <= 1:  # (one learner: its value; np.median's own Python was a tenth of a run's logging)
+        return float(values[0]) if values.size else None
+    return float(np.median(values))
 
 
 class TensorBoardLogger:
