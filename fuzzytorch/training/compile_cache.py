@@ -1,5 +1,7 @@
-"""The engine's compiled chunks, built ahead of time and kept on disk: a second run of a shape loads in well under a
-second what the first compiled.
+"""The engine's compiled chunks and the greedy games (:mod:`~fuzzytorch.training.greedy`), built ahead of time and
+kept on disk: a second run of a shape loads in well under a second what the first compiled.  Both compile through
+:func:`ahead_of_time` (None where it fails or ``FUZZYTORCH_AOT=off``: the caller falls back to ``torch.compile``,
+then to eager, each with a warning).
 
 The chunk function is traced once by ``torch.export`` (non-strict: Python runs, no dynamo) and compiled by
 AOTInductor into a package (``.pt2``: the chunk as a shared library, its constants, its call spec).  A package is
