@@ -123,6 +123,28 @@ def test_selection_games_loaded_from_the_compile_cache_score_what_the_fresh_buil
         assert torch.equal(a, b)
 
 
+def test_greedy_games_whose_compiles_fail_play_eagerly_with_a_warning(case_1_batch, monkeypatch, caplog):
+    """The engine's fallbacks: the ahead-of-time compile fails (a warning), then torch.compile (a warning), and the
+    games are played eagerly from then on, their scores the eager games'."""
+    import logging
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no C++ compiler here")
+
+    trainer = case_1_batch
+    games = GreedyGames(trainer.L, True, lambda lanes: trainer._tick_for(lanes).agents)
+    monkeypatch.setattr(compile_cache, "compiled_chunk", broken)
+    monkeypatch.setattr(greedy_module.torch, "compile", lambda *a, **k: broken)
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        played = selection_play(trainer, games)["pursuer"]
+    assert "greedy games: the ahead-of-time compile failed (RuntimeError: no C++ compiler here)" in caplog.text
+    assert "greedy games: torch.compile failed (RuntimeError: no C++ compiler here)" in caplog.text
+    assert not games.compiled and games.compiles == 0
+    eager = selection_play(trainer, GreedyGames(trainer.L))["pursuer"]
+    for a, b in zip(leaves(played), leaves(eager), strict=True):
+        assert torch.equal(a, b)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("game", ["case1", "case3", "case3_distance", "pendulum", "multi_pursuer"])
 def test_learner_k_of_17_is_its_single_run_and_the_eager_games_to_rounding(game):
