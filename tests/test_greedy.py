@@ -13,7 +13,8 @@ from conftest import compose
 from torch.utils._pytree import tree_flatten
 
 from fuzzytorch.games import PursuitEvasion, capture_times, classical_policies
-from fuzzytorch.training import Trainer, to_config
+from fuzzytorch.training import Trainer, compile_cache, to_config
+from fuzzytorch.training import greedy as greedy_module
 from fuzzytorch.training.greedy import GreedyGames, GreedyPolicy
 
 # The paper's classical times of case 1 (Table II): what the shared greedy tick must still play.
@@ -102,6 +103,46 @@ def test_learner_k_of_a_compiled_batch_plays_the_single_runs_selection_games_bit
         single = selection_play(perturbed_trainer(["game=case1"], learners=1, seed=4 + k))["pursuer"]
         for a, b in zip(leaves(batch), leaves(single), strict=True):
             assert torch.equal(a[k], b[0])
+
+
+def test_selection_games_loaded_from_the_compile_cache_score_what_the_fresh_build_scored(case_1_batch, monkeypatch):
+    """What a new process does: the greedy games' package read back from the cache directory (no export, no
+    compile) plays every game of the batch as the package this process built (or loaded) first, bit for bit;
+    tests/test_compile_cache.py does it across processes of ``python train.py``."""
+    if compile_cache.cache_directory() is None or compile_cache.os.environ.get(compile_cache.AOT_ENV) == "off":
+        pytest.skip("the compile cache or the ahead-of-time compile is off")
+    first = selection_play(case_1_batch)["pursuer"]
+    assert getattr(next(iter(case_1_batch.greedy._functions.values())), "loader", None) is not None  # a package
+    monkeypatch.setattr(greedy_module, "_SHARED", {})  # as in a new process
+    monkeypatch.setattr(case_1_batch.greedy, "_functions", {})
+    built, loaded = compile_cache.COUNTS["built"], compile_cache.COUNTS["loaded"]
+    again = selection_play(case_1_batch)["pursuer"]
+    assert (compile_cache.COUNTS["built"], compile_cache.COUNTS["loaded"]) == (built, loaded + 1)
+    assert int(first.terminated.sum()) > 0
+    for a, b in zip(leaves(first), leaves(again), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_greedy_games_whose_compiles_fail_play_eagerly_with_a_warning(case_1_batch, monkeypatch, caplog):
+    """The engine's fallbacks: the ahead-of-time compile fails (a warning), then torch.compile (a warning), and the
+    games are played eagerly from then on, their scores the eager games'."""
+    import logging
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no C++ compiler here")
+
+    trainer = case_1_batch
+    games = GreedyGames(trainer.L, True, lambda lanes: trainer._tick_for(lanes).agents)
+    monkeypatch.setattr(compile_cache, "compiled_chunk", broken)
+    monkeypatch.setattr(greedy_module.torch, "compile", lambda *a, **k: broken)
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        played = selection_play(trainer, games)["pursuer"]
+    assert "greedy games: the ahead-of-time compile failed (RuntimeError: no C++ compiler here)" in caplog.text
+    assert "greedy games: torch.compile failed (RuntimeError: no C++ compiler here)" in caplog.text
+    assert not games.compiled and games.compiles == 0
+    eager = selection_play(trainer, GreedyGames(trainer.L))["pursuer"]
+    for a, b in zip(leaves(played), leaves(eager), strict=True):
+        assert torch.equal(a, b)
 
 
 @pytest.mark.slow
