@@ -2,12 +2,12 @@
 encirclement condition n · asin(v_p/v_e) ≥ π; and the paths of a capture and of an escape.
 
     python scripts/multi_pursuer_sweep.py OUT_DIR [--pursuers 2 3 4 5 6] [--learners 16] [--episodes 500]
-        [--no-train] [-- OVERRIDE ...]
+        [--eager] [--no-train] [-- OVERRIDE ...]
 
 Trains ``--learners`` learners (seeds 0, 1, …) of ``game=multi_pursuer game.pursuers=n`` (its default FACL, with the
-overrides after ``--``) for each ``n`` into ``OUT_DIR/n<n>/`` (a run whose ``results.json`` is there already is read,
-not trained again; with ``--no-train`` a missing one is left out), then writes ``OUT_DIR/multi_pursuer.md`` (the
-table), ``docs/multi_pursuer_sweep.png`` and ``docs/multi_pursuer_paths.png``.
+overrides after ``--``; compiled, or eagerly with ``--eager``) for each ``n`` into ``OUT_DIR/n<n>/`` (a run whose
+``results.json`` is there already is read, not trained again; with ``--no-train`` a missing one is left out), then
+writes ``OUT_DIR/multi_pursuer.md`` (the table), ``docs/multi_pursuer_sweep.png`` and ``docs/multi_pursuer_paths.png``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from fuzzytorch.training.multi_pursuer import capture_rate, median_time
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def train(n: int, learners: int, episodes: int, out: Path, overrides: list[str], allowed: bool) -> dict | None:
+def train(n: int, learners: int, episodes: int, out: Path, overrides: list[str], allowed: bool, compiled: bool = True
+          ) -> dict | None:
     """The results of ``n`` pursuers' run (trained now unless ``out/results.json`` exists, or not ``allowed``)."""
     if (out / "results.json").exists():
         return json.loads((out / "results.json").read_text())
@@ -38,7 +39,8 @@ def train(n: int, learners: int, episodes: int, out: Path, overrides: list[str],
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("config", overrides=["game=multi_pursuer", f"game.pursuers={n}", f"learners={learners}",
-                                           f"train.episodes={episodes}", "train.compile=true", "train.progress=false",
+                                           f"train.episodes={episodes}", f"train.compile={str(compiled).lower()}",
+                                           "train.progress=false",
                                            *overrides])
     return run(to_config(cfg), out)
 
@@ -86,7 +88,7 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def sweep_figure(rows: list[dict], path: Path) -> None:
+def sweep_figure(rows: list[dict], path: Path, overrides: str = "") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,7 +103,7 @@ def sweep_figure(rows: list[dict], path: Path) -> None:
     med = [np.median(v) for v in learned]
     ax.errorbar(ns, med, yerr=[np.subtract(med, [v.min() for v in learned]), np.subtract([v.max() for v in learned],
                                                                                          med)],
-                fmt="s--", capsize=3, label="learned (FACL), median [min–max]")
+                fmt="s--", capsize=3, label=f"learned (FACL{', ' + overrides if overrides else ''}), median [min–max]")
     ax.axvline(math.pi / math.asin(1 / 1.4), color="grey", ls=":", label="n·asin(v_p/v_e) = π")
     ax.set_xlabel("pursuers n")
     ax.set_ylabel("capture rate")
@@ -159,13 +161,15 @@ def main() -> None:
     parser.add_argument("--pursuers", type=int, nargs="+", default=[2, 3, 4, 5, 6])
     parser.add_argument("--learners", type=int, default=16)
     parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--eager", action="store_true", help="train eagerly (train.compile=false)")
     parser.add_argument("--no-train", action="store_true")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = []
     for n in args.pursuers:
-        results = train(n, args.learners, args.episodes, args.out / f"n{n}", args.overrides, not args.no_train)
+        results = train(n, args.learners, args.episodes, args.out / f"n{n}", args.overrides, not args.no_train,
+                        not args.eager)
         rate, time = classical(n)
         if results is not None:
             rate, time = results["capture_rate"], results["median_capture_time_s"]
@@ -174,7 +178,7 @@ def main() -> None:
     (args.out / "multi_pursuer.md").write_text(text + "\n")
     print(text)
     docs = ROOT / "docs"
-    sweep_figure(rows, docs / "multi_pursuer_sweep.png")
+    sweep_figure(rows, docs / "multi_pursuer_sweep.png", " ".join(args.overrides))
     paths_figure(docs / "multi_pursuer_paths.png")
     print(f"figures in {docs / 'multi_pursuer_sweep.png'} and {docs / 'multi_pursuer_paths.png'}")
 

@@ -16,7 +16,7 @@ from fuzzytorch.agents.dai import DaiConfig
 from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 from fuzzytorch.games.checks import check_game
 from fuzzytorch.games.multi_parallel import MultiPursuerParallelEnv
-from fuzzytorch.games.multi_pursuer import MultiPursuerGame, MultiPursuerState, intercept, play
+from fuzzytorch.games.multi_pursuer import ClassicalPursuer, MultiPursuerGame, MultiPursuerState, intercept, play
 from fuzzytorch.training import Trainer, to_config
 from fuzzytorch.training.results import build_results
 
@@ -184,3 +184,42 @@ def test_learned_pursuers_steer_better_than_untrained_ones():
         trained = -trainer.scoring.score(role, trainer.agents[role].policy())[0]
         untrained = -fresh.scoring.score(role, fresh.agents[role].policy())[0]
         assert (trained > untrained + 10.0).all(), (role, trained, untrained)
+
+
+def test_the_line_of_sight_frame_sees_beta_and_steers_from_the_line_of_sight():
+    # The evader at the origin heading along +x, the pursuer at (10, 5): distance √125, β = atan2(5, 10) = 0.4636;
+    # the classical pursuer steers asin(1.4 sin β) = 0.6764 off its line of sight atan2(-5, -10) = -2.6779.
+    game = MultiPursuerGame(pursuers=1, frame="line_of_sight")
+    state = MultiPursuerState(torch.tensor([[[10.0, 5.0, 0.0]]], dtype=torch.float64),
+                              torch.zeros(1, 3, dtype=torch.float64), torch.zeros(1, dtype=torch.int64))
+    obs = game.observe(state)["pursuer_0"]
+    assert obs[0].tolist() == pytest.approx([math.sqrt(125.0), math.atan2(5, 10)], abs=1e-12)
+    assert game.observation_space("pursuer_0").names == ("distance", "beta")
+    relative = game.strategies()["pursuer_0"](obs)
+    assert float(relative[0]) == pytest.approx(math.asin(RATIO * math.sin(math.atan2(5, 10))), abs=1e-12)
+    result = game.step(state, {"pursuer_0": relative, "evader": torch.zeros(1, dtype=torch.float64)})
+    heading = float(result.state.pursuers[0, 0, 2])  # the heading it took: the intercept heading
+    assert heading == pytest.approx(math.atan2(-5, -10) + math.asin(RATIO * math.sin(math.atan2(5, 10))), abs=1e-12)
+    assert float(result.reward["pursuer_0"][0]) == pytest.approx(1.0, abs=1e-12)  # 2 exp(0) - 1
+    assert float(result.applied["pursuer_0"][0]) == pytest.approx(float(relative[0]), abs=1e-12)
+    with pytest.raises(ValueError, match=r"game.frame must be one of"):
+        MultiPursuerGame(frame="polar")
+
+
+@pytest.mark.parametrize("shadow", [False, True])
+def test_both_frames_play_the_same_classical_games(shadow):
+    keys = rng.learner_keys(5, 40)
+    times = []
+    for frame in ("absolute", "line_of_sight"):
+        game = MultiPursuerGame(pursuers=4, frame=frame)
+        pursuer = ClassicalPursuer(RATIO, shadow=shadow, frame=frame)
+        players = {**dict.fromkeys(game.pursuer_roles, pursuer), "evader": game.strategies()["evader"]}
+        times.append(play(game, players, keys, 1).capture_time)
+    torch.testing.assert_close(times[0], times[1], rtol=0.0, atol=1e-9, equal_nan=True)
+    assert int(times[0].isfinite().sum()) == (40 if shadow else 31)  # shadowing four pursuers close every gap
+
+
+def test_pettingzoo_api_passes_in_the_line_of_sight_frame():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(MultiPursuerParallelEnv(pursuers=3, frame="line_of_sight"), num_cycles=60)

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
 from fuzzytorch import rng
-from fuzzytorch.games.multi_pursuer import MATLAB_PURSUERS, MultiPursuerGame
+from fuzzytorch.games.multi_pursuer import EVADER, MATLAB_PURSUERS, MultiPursuerGame
 
 
 class MultiPursuerParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
@@ -23,12 +23,15 @@ class MultiPursuerParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     ``self.agents`` when the game ends.
 
     ## Action Spaces
-    ``Box(-pi, pi, (1,), float32)``: each player's heading (rad); another value is wrapped into ``[-pi, pi)``.
+    ``Box(-pi, pi, (1,), float32)``: each player's heading (rad; a pursuer's relative to its line of sight to the
+    evader with ``frame="line_of_sight"``); another value is wrapped into ``[-pi, pi)``.
 
     ## Observation Spaces
     ``Box((3,), float32)``: a pursuer sees ``(dx, dy, evader_heading)``, the evader's position relative to its own
     and the evader's heading; the evader ``(dx, dy, heading)``, its position relative to the nearest pursuer and
-    its own heading.  ``|dx|, |dy|`` are bounded by the farthest start plus ``(v_p + v_e) T max_steps``.
+    its own heading.  ``|dx|, |dy|`` are bounded by the farthest start plus ``(v_p + v_e) T max_steps``.  With
+    ``frame="line_of_sight"`` a pursuer sees ``Box((2,), float32)`` ``(distance, beta)``, its distance to the evader
+    and ``beta = LOS(E->P) - evader_heading``.
 
     ## Rewards
     A pursuer: ``2 exp(-dtheta^2) - 1`` where it can capture (``dtheta``: its heading's error from the intercept
@@ -59,7 +62,13 @@ class MultiPursuerParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         farthest = max(g.ring[1], *(math.hypot(x, y) for x, y in MATLAB_PURSUERS)) if start == "matlab" else g.ring[1]
         bound = np.float32(farthest + (g.pursuer_speed + g.evader_speed) * g.time_step * g.max_steps)
         low = np.array([-bound, -bound, -np.pi], dtype=np.float32)
-        self.observation_spaces = {a: spaces.Box(low, -low, dtype=np.float32) for a in self.possible_agents}
+        boxes = {EVADER: spaces.Box(low, -low, dtype=np.float32)}
+        if g.frame == "line_of_sight":  # (distance, beta)
+            pursuer = spaces.Box(np.array([0.0, -np.pi], np.float32), np.array([2 * bound, np.pi], np.float32),
+                                 dtype=np.float32)
+        else:
+            pursuer = spaces.Box(low, -low, dtype=np.float32)
+        self.observation_spaces = {a: boxes.get(a, pursuer) for a in self.possible_agents}
         self.action_spaces = {a: spaces.Box(-np.pi, np.pi, (1,), np.float32) for a in self.possible_agents}
         self._keys = rng.learner_keys(int(np.random.SeedSequence().generate_state(1)[0] >> 1), 1)
         self._episode = -1

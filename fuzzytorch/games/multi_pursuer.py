@@ -7,11 +7,11 @@ once), steps of ``T`` = 0.1 s, 200 steps a game.  ``n`` pursuers at speed ``v_p`
 ``LOS(P→E) + asin((v_e/v_p) sin β)`` (:func:`intercept`).  The game ends at a capture (*terminated*), or when no
 pursuer can capture (an escape) or after 200 steps (*truncated*: the trainer counts terminations as captures).
 
-Every tensor holds the pursuers in one dim, ``(L, n, …)``: the rules are batched over learners and pursuers alike,
-with no loop over either and no branch on a tensor value; the protocol's per-role dictionaries are views of those
-tensors (``pursuer_0 … pursuer_{n−1}``, ``evader``).  Each pursuer sees ``(dx, dy, evader_heading)``: the
-evader's position relative to its own and the evader's heading; the evader sees ``(dx, dy, heading)``, its
-position relative to the nearest pursuer and its own heading.
+Every tensor holds the pursuers in one dim, ``(L, n, …)``: the rules are batched over learners and pursuers alike, with
+no loop over either and no branch on a tensor value; the protocol's per-role dictionaries are views of those tensors
+(``pursuer_0 … pursuer_{n−1}``, ``evader``).  Each pursuer sees ``(dx, dy, evader_heading)``: the evader's position
+relative to its own and the evader's heading (``frame="line_of_sight"``: ``(distance, beta)``, steering relative to the
+line of sight); the evader sees ``(dx, dy, heading)``, its position relative to the nearest pursuer and its own heading.
 
 Example:
     >>> game = MultiPursuerGame(pursuers=3, start="matlab")
@@ -39,8 +39,9 @@ from fuzzytorch.games.protocol import Box, StepResult, select
 MATLAB_PURSUERS = ((-5.0, 5.0), (10.0, 10.0), (0.0, -5.0))
 MATLAB_EVADER_HEADING = 0.4
 STARTS = ("ring", "matlab")
+FRAMES = ("absolute", "line_of_sight")
 EVADER = "evader"
-PURSUER_NAMES = ("dx", "dy", "evader_heading")
+PURSUER_NAMES = {"absolute": ("dx", "dy", "evader_heading"), "line_of_sight": ("distance", "beta")}
 EVADER_NAMES = ("dx", "dy", "heading")
 
 
@@ -96,15 +97,24 @@ def pursuer_reward(feasible: Tensor, heading: Tensor, target: Tensor, relative_s
 class ClassicalPursuer:
     """The classical pursuer: the intercept heading where it can capture, else straight at the evader (its LOS).
 
-    Works on a pursuer's observations ``(…, 3)`` ``(dx, dy, evader_heading)``, ``dx, dy`` the evader's position
-    relative to the pursuer, and returns headings ``(…)``.  With ``shadow``, where it cannot capture it takes the
+    Works on a pursuer's observations in ``frame`` and returns its action in that frame: ``"absolute"``,
+    observations ``(…, 3)`` ``(dx, dy, evader_heading)`` (``dx, dy`` the evader's position relative to the
+    pursuer) and absolute headings ``(…)``; ``"line_of_sight"``, observations ``(…, 2)`` ``(distance, β)`` and
+    headings relative to the line of sight ``LOS(P→E)``.  With ``shadow``, where it cannot capture it takes the
     evader's heading instead (the heading the reward asks for there: the smallest relative speed).
     """
 
     speed_ratio: float
     shadow: bool = False
+    frame: str = "absolute"
 
     def __call__(self, obs: Tensor) -> Tensor:
+        if self.frame == "line_of_sight":  # relative to LOS(P→E): the intercept asin(r sin β), the evader's π − β
+            beta = obs[..., 1]
+            s = self.speed_ratio * torch.sin(beta)
+            feasible = (s.abs() < 1.0) & (beta.abs() < math.pi / 2)
+            otherwise = wrap_angle(math.pi - beta) if self.shadow else torch.zeros_like(beta)
+            return torch.where(feasible, torch.asin(s.clamp(-1.0, 1.0)), otherwise)
         rel, heading = obs[..., :2], obs[..., 2]
         zero = torch.zeros_like(rel)
         feasible, target = intercept(zero.unsqueeze(-2), rel, heading, self.speed_ratio)
@@ -139,6 +149,14 @@ class MultiPursuerGame:
             evader's heading 0.4 rad), every episode.
         ring: ``(r_min, r_max)`` of the ring starts (m).
         jitter: in ``[0, 1]``.
+        frame: what a pursuer sees and steers by: ``"absolute"`` (the definition: ``(dx, dy, evader_heading)``,
+            the evader's position relative to the pursuer's and its heading, and the action an absolute heading) or
+            ``"line_of_sight"`` (ours: ``(distance, β)``, the distance to the evader and the definition's
+            ``β = LOS(E→P) − θ_E``, and the action a heading relative to ``LOS(P→E)``).  The rules, the reward
+            and the ends are the same; only the pursuers' coordinates differ.  In the line-of-sight frame the
+            intercept heading is a function of ``β`` alone; in the absolute frame it needs ``atan2(dy, dx)`` and
+            the evader's heading together, which no grid of a few sets on the three inputs represents
+            (the README, "Several pursuers and a faster evader").
         pursuer_speed, evader_speed: ``v_p``, ``v_e`` (m/s).
         capture_radius: a capture when a pursuer is within it, before or after a step (m).
         flee_radius: the evader flees once the nearest pursuer is within it (m).
@@ -156,6 +174,7 @@ class MultiPursuerGame:
     start: str = "ring"
     ring: tuple[float, float] = (5.0, 10.0)
     jitter: float = 0.0
+    frame: str = "absolute"
     pursuer_speed: float = 1.0
     evader_speed: float = 1.4
     capture_radius: float = 0.5
@@ -175,6 +194,7 @@ class MultiPursuerGame:
             raise ValueError(f"game.ring must be [r_min, r_max] with 0 < r_min <= r_max, got {list(self.ring)}")
         object.__setattr__(self, "ring", ring)
         check_range("game", "jitter", self.jitter, 0.0, 1.0)
+        check_choice("game", "frame", self.frame, FRAMES)
         for name in ("pursuer_speed", "evader_speed", "capture_radius", "flee_radius", "time_step"):
             check_range("game", name, getattr(self, name), 0.0, None, low_open=True)
         check_range("game", "max_steps", self.max_steps, 1, None)
@@ -199,23 +219,28 @@ class MultiPursuerGame:
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, role: str) -> Box:
-        """A pursuer: ``(dx, dy, evader_heading)``; the evader: ``(dx, dy, heading)`` from the nearest pursuer.
-        Positions are unbounded, typical over ``±2 r_max``'s half (``[−10, 10]`` by default); headings in
+        """A pursuer: ``(dx, dy, evader_heading)`` (``frame="absolute"``) or ``(distance, beta)``
+        (``"line_of_sight"``); the evader: ``(dx, dy, heading)`` from the nearest pursuer.  Positions are
+        unbounded, typical over ``±r_max`` (``[−10, 10]`` by default; a distance over ``[0, r_max]``); angles in
         ``[−π, π]``."""
         self._check_role(role)
         r = self.ring[1]
-        names = EVADER_NAMES if role == EVADER else PURSUER_NAMES
+        if role != EVADER and self.frame == "line_of_sight":
+            return Box(PURSUER_NAMES[self.frame], (0.0, -math.pi), (math.inf, math.pi),
+                       typical=((0.0, r), (-math.pi, math.pi)))
+        names = EVADER_NAMES if role == EVADER else PURSUER_NAMES[self.frame]
         return Box(names, (-math.inf, -math.inf, -math.pi), (math.inf, math.inf, math.pi),
                    typical=((-r, r), (-r, r), (-math.pi, math.pi)))
 
     def action_space(self, role: str) -> Box:
-        """The heading ``u`` (rad) in ``[−π, π]``; any other value is wrapped into it."""
+        """The heading ``u`` (rad) in ``[−π, π]``, a pursuer's relative to ``LOS(P→E)`` in the line-of-sight frame;
+        any other value is wrapped into it."""
         self._check_role(role)
         return Box(("heading",), (-math.pi,), (math.pi,))
 
     def strategies(self) -> dict[str, ClassicalPursuer | FleeingEvader]:
         """The classical policy of every role: :class:`ClassicalPursuer` and :class:`FleeingEvader`."""
-        pursuer = ClassicalPursuer(self.speed_ratio)
+        pursuer = ClassicalPursuer(self.speed_ratio, frame=self.frame)
         return {**dict.fromkeys(self.pursuer_roles, pursuer), EVADER: FleeingEvader(self.flee_radius)}
 
     # ------------------------------------------------------------------ the pure functions
@@ -244,9 +269,13 @@ class MultiPursuerGame:
         return {**dict(zip(self.pursuer_roles, obs.unbind(-2), strict=True)), EVADER: self.observe_evader(state)}
 
     def observe_pursuers(self, state: MultiPursuerState) -> Tensor:
-        """Every pursuer's observation ``(L, n, 3)``."""
+        """Every pursuer's observation ``(L, n, 3)`` (``(L, n, 2)`` in the line-of-sight frame)."""
         rel = state.evader[..., :2].unsqueeze(-2) - state.pursuers[..., :2]
-        return torch.cat([rel, state.evader[..., 2:].unsqueeze(-2).expand_as(rel[..., :1])], -1)
+        heading = state.evader[..., 2:].unsqueeze(-2).expand_as(rel[..., :1])
+        if self.frame == "line_of_sight":  # β = LOS(E→P) − θ_E = LOS(P→E) + π − θ_E
+            beta = wrap_angle(torch.atan2(rel[..., 1], rel[..., 0]) + math.pi - heading[..., 0])
+            return torch.stack([rel.square().sum(-1).sqrt(), beta], -1)
+        return torch.cat([rel, heading], -1)
 
     def observe_evader(self, state: MultiPursuerState) -> Tensor:
         """The evader's observation ``(L, 3)``: its position relative to the nearest pursuer, its heading."""
@@ -257,9 +286,11 @@ class MultiPursuerGame:
 
     def step(self, state: MultiPursuerState, actions: dict[str, Tensor]) -> StepResult:
         T, vp, ve = self.time_step, self.pursuer_speed, self.evader_speed
-        u_p = wrap_angle(torch.stack([actions[role] for role in self.pursuer_roles], -1).to(self.dtype))
+        a_p = wrap_angle(torch.stack([actions[role] for role in self.pursuer_roles], -1).to(self.dtype))
         u_e = wrap_angle(actions[EVADER].to(self.dtype))
         p, e = state.pursuers[..., :2], state.evader[..., :2]
+        # the pursuers' headings: their actions, or their actions relative to LOS(P→E) in the line-of-sight frame
+        u_p = wrap_angle(line_of_sight(p, e.unsqueeze(-2)) + a_p) if self.frame == "line_of_sight" else a_p
         feasible, target = intercept(p, e, state.evader[..., 2], self.speed_ratio)
         vel_p = vp * torch.stack([torch.cos(u_p), torch.sin(u_p)], -1)
         vel_e = ve * torch.stack([torch.cos(u_e), torch.sin(u_e)], -1)
@@ -275,7 +306,7 @@ class MultiPursuerGame:
         truncated = ~captured & (~can_capture | (nxt.steps >= self.max_steps))
         rewards = dict(zip(self.pursuer_roles, reward.unbind(-1), strict=True))
         rewards[EVADER] = -reward.mean(-1)
-        applied = {**dict(zip(self.pursuer_roles, u_p.unbind(-1), strict=True)), EVADER: u_e}
+        applied = {**dict(zip(self.pursuer_roles, a_p.unbind(-1), strict=True)), EVADER: u_e}
         return StepResult(nxt, rewards, captured, truncated, applied)
 
     def escaped(self, state: MultiPursuerState) -> Tensor:

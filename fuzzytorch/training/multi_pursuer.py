@@ -26,10 +26,10 @@ from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play
 
 @dataclass
 class MultiPursuerGameConfig:
-    """``game=multi_pursuer game.pursuers=n``: those fields of :class:`MultiPursuerGame` that a run varies
-    (``start``: ``ring`` or ``matlab``; the others at the game's defaults), and ``eval_starts``, the starts
-    ``results.json``'s capture rates are measured over (the game's own ring starts from the keys of
-    :data:`~fuzzytorch.training.scoring.EVALUATION_SEED`; one for ``start=matlab``)."""
+    """``game=multi_pursuer game.pursuers=n``: those fields of :class:`MultiPursuerGame` that a run varies (``start``:
+    ``ring`` or ``matlab``; ``frame``: ``absolute`` or ``line_of_sight``; the others at the game's defaults), and
+    ``eval_starts``, the starts ``results.json``'s capture rates are measured over (the game's own ring starts from the
+    keys of :data:`~fuzzytorch.training.scoring.EVALUATION_SEED`; one for ``start=matlab``)."""
 
     name: str = "multi_pursuer"
     pursuers: int = 3
@@ -37,6 +37,7 @@ class MultiPursuerGameConfig:
     start: str = "ring"
     ring: list[float] = field(default_factory=lambda: [5.0, 10.0])
     jitter: float = 0.0
+    frame: str = "absolute"  # or line_of_sight (ours): what the pursuers see and steer by
     eval_starts: int = 200
 
     def __post_init__(self) -> None:
@@ -44,7 +45,7 @@ class MultiPursuerGameConfig:
         check_range("game", "eval_starts", self.eval_starts, 1, None)
 
     def protocol_game(self, cfg: Any, dtype: Any) -> MultiPursuerGame:
-        return MultiPursuerGame(self.pursuers, self.start, tuple(self.ring), self.jitter,
+        return MultiPursuerGame(self.pursuers, self.start, tuple(self.ring), self.jitter, frame=self.frame,
                                 evader_speed=self.evader_speed, dtype=dtype or torch.float64)
 
     @property
