@@ -58,9 +58,10 @@ def plot_memberships(tsk: TSK, learner: int | None = None, axes: Any = None, lab
         fig, axes = plt.subplots(1, tsk.in_features, figsize=(4.5 * tsk.in_features, 3.2), squeeze=False)
         axes = axes[0]
     fig = axes[0].figure
-    labels = default_mf_labels(tsk.n_mfs)
+    counts = tsk.antecedent.counts  # the sets of each input (an input with fewer repeats its last: not drawn)
     for i, (ax, (x, mu)) in enumerate(zip(axes, membership_curves(tsk, learner, span), strict=True)):
-        for j in range(tsk.n_mfs):
+        labels = default_mf_labels(counts[i])
+        for j in range(counts[i]):
             ax.plot(x, mu[:, j], style, label=f"{label_prefix}{labels[j]}")
         ax.set_xlabel(tsk.input_names[i])
         ax.set_ylabel("membership")

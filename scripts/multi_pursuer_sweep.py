@@ -3,6 +3,7 @@ encirclement condition n · asin(v_p/v_e) ≥ π; and the paths of a capture and
 
     python scripts/multi_pursuer_sweep.py OUT_DIR [--pursuers 2 3 4 5 6] [--learners 16] [--episodes 500]
         [--eager] [--no-train] [-- OVERRIDE ...]
+    python scripts/multi_pursuer_sweep.py OUT_DIR --fit [--pursuers 4]      # what the fuzzy actor can express
 
 Trains ``--learners`` learners (seeds 0, 1, …) of ``game=multi_pursuer game.pursuers=n`` (its default FACL, with the
 overrides after ``--``; compiled, or eagerly with ``--eager``) for each ``n`` into ``OUT_DIR/n<n>/`` (a run whose
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +67,50 @@ def shadowing(n: int, starts: int = 200) -> tuple[float, float | None]:
     players = {**game.strategies(), **dict.fromkeys(game.pursuer_roles, ClassicalPursuer(game.speed_ratio, True))}
     times = play(game, players, rng.learner_keys(EVALUATION_SEED, starts), 1).capture_time[0].numpy()
     return capture_rate(times), median_time(times)
+
+
+def best_fit(n: int, frame: str, n_mfs: int, starts: int = 400) -> tuple[float, float]:
+    """What a learner's controller can express at all: the least-squares fit of a fuzzy actor's consequents (the
+    learner's own sets, ``n_mfs`` on each of its inputs, :func:`~fuzzytorch.agents.actor_critic.configured_inputs`)
+    to the heading the reward asks for (the intercept where the pursuer can capture, the evader's heading elsewhere)
+    over the states the shadowing pursuers visit from ``starts`` ring starts (not the evaluation starts), fitted
+    around the circle (the error wrapped, refitted 30 times); returns the fit's RMS heading error (rad) and the
+    capture rate of ``n`` pursuers playing it over the evaluation starts."""
+    from fuzzytorch import rng
+    from fuzzytorch.agents.actor_critic import build_fuzzy_actor, configured_inputs
+    from fuzzytorch.agents.facl import FACLConfig
+    from fuzzytorch.games.core import wrap_angle
+    from fuzzytorch.games.multi_pursuer import ClassicalPursuer, MultiPursuerGame, play
+    from fuzzytorch.training.scoring import EVALUATION_SEED
+
+    game = MultiPursuerGame(n, frame=frame)
+    cfg = FACLConfig(n_mfs=n_mfs)
+    space = game.observation_space("pursuer_0")
+    inputs = configured_inputs(cfg, space, space.names, None)
+    actor = build_fuzzy_actor(cfg, 1, torch.float64, "cpu", inputs=inputs)
+    target = ClassicalPursuer(game.speed_ratio, shadow=True, frame=frame)
+    players = {**game.strategies(), **dict.fromkeys(game.pursuer_roles, target)}
+    keys = rng.learner_keys(EVALUATION_SEED + 1, starts)
+    state, done, seen = game.reset(keys, torch.zeros(starts, dtype=torch.int64)), torch.zeros(starts, dtype=bool), []
+    while not bool(done.all()):
+        obs = game.observe(state)
+        seen.append(torch.stack([obs[r] for r in game.pursuer_roles], 1)[~done].flatten(0, 1))
+        result = game.step(state, {role: players[role](o) for role, o in obs.items()})
+        state, done = result.state, done | result.terminated | result.truncated
+    x = torch.cat(seen)
+    want = target(x)
+    with torch.no_grad():
+        firing = actor(inputs(x).unsqueeze(0), return_firing=True)[1][0]  # (states, rules)
+        w = torch.zeros(firing.shape[1], dtype=x.dtype)
+        for _ in range(30):  # the nearest turn of each target to the fit so far, then least squares
+            fitted = firing @ w
+            w = torch.linalg.lstsq(firing, (fitted + wrap_angle(want - fitted)).unsqueeze(-1)).solution[:, 0]
+        error = wrap_angle(firing @ w - want).square().mean().sqrt().item()
+        actor.consequents.copy_(w.view(1, -1, 1))
+    learned = lambda o: actor.output(inputs(o).unsqueeze(0))[0, ..., 0]  # noqa: E731
+    players = {**game.strategies(), **dict.fromkeys(game.pursuer_roles, learned)}
+    times = play(game, players, rng.learner_keys(EVALUATION_SEED, 200), 1).capture_time[0].numpy()
+    return error, capture_rate(times)
 
 
 def table(rows: list[dict]) -> str:
@@ -163,9 +209,22 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--eager", action="store_true", help="train eagerly (train.compile=false)")
     parser.add_argument("--no-train", action="store_true")
-    parser.add_argument("overrides", nargs="*")
-    args = parser.parse_args()
+    parser.add_argument("--fit", action="store_true", help="print the best-fit controllers' capture rates and stop")
+    argv = sys.argv[1:]
+    cut = argv.index("--") if "--" in argv else len(argv)  # the overrides after "--" (argparse would mix them up)
+    args = parser.parse_args(argv[:cut])
+    args.overrides = argv[cut + 1:]
     torch.set_num_threads(1)
+    if args.fit:
+        print("| n | frame | sets per input | rules | RMS heading error of the best fit (rad) | its capture rate |")
+        print("|---|---|---|---|---|---|")
+        for n in args.pursuers:
+            for frame, n_mfs in (("absolute", 3), ("absolute", 5), ("absolute", 7), ("line_of_sight", 3),
+                                 ("line_of_sight", 7)):
+                error, rate = best_fit(n, frame, n_mfs)
+                rules = n_mfs ** (3 if frame == "absolute" else 2)
+                print(f"| {n} | {frame} | {n_mfs} | {rules} | {error:.3f} | {rate:.3f} |", flush=True)
+        return
     rows = []
     for n in args.pursuers:
         results = train(n, args.learners, args.episodes, args.out / f"n{n}", args.overrides, not args.no_train,

@@ -6,12 +6,15 @@ from __future__ import annotations
 import math
 import warnings
 
+import numpy as np
 import pytest
 import torch
 from conftest import compose
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from fuzzytorch import rng
+from fuzzytorch.agents.actor_critic import configured_inputs
+from fuzzytorch.agents.base import Transition
 from fuzzytorch.agents.dai import DaiConfig
 from fuzzytorch.agents.facl import FACLAgent, FACLConfig
 from fuzzytorch.games.checks import check_game
@@ -172,18 +175,56 @@ def test_the_results_have_the_capture_rates():
     assert set(results["median_capture_time_s"]) == set(rate)
 
 
+def test_a_facl_pursuer_rewarded_for_the_intercept_learns_it_in_the_line_of_sight_frame():
+    """The learning check of the default run: 8 FACL learners on beta (7 sets), each tick a fresh ring start and one
+    step (the reward scores the heading just taken: a contextual bandit, as the code's gamma = 0 makes the game),
+    1,000 ticks; then four pursuers playing each learner's greedy controller capture at least as often as the
+    classical ones, less 5 points, over 100 starts (untrained: 4 %), and steer within 0.3 rad of the intercept."""
+    L, game = 8, MultiPursuerGame(pursuers=4, frame="line_of_sight")
+    space = game.observation_space("pursuer_0")
+    cfg = FACLConfig(n_mfs=7, inputs=["beta"], gamma=0.05, critic_lr_start=0.1, actor_lr_start=0.05,
+                     exploration_std=0.5, lr_decay=1.0, exploration_std_decay=1.0)
+    agent = FACLAgent(cfg, L, rng.learner_keys(0, L), math.pi, 1, inputs=configured_inputs(cfg, space, space.names,
+                                                                                           None))
+    state = agent.begin_episode(agent.state(), torch.ones(L, dtype=torch.bool), torch.ones(L, dtype=torch.int64))
+    others, keys, ends = game.strategies(), rng.learner_keys(1, L), torch.ones(L, dtype=torch.bool)
+    for t in range(1000):
+        start = game.reset(keys, torch.full((L,), t, dtype=torch.int64))
+        obs = game.observe(start)
+        actions = {role: others[role](o) for role, o in obs.items()}
+        actions["pursuer_0"] = agent.act(state, obs["pursuer_0"], torch.full((L,), t, dtype=torch.int64))
+        result = game.step(start, actions)
+        state, _ = agent.learn(state, Transition(obs["pursuer_0"], actions["pursuer_0"], result.applied["pursuer_0"],
+                                                 result.reward["pursuer_0"], game.observe(result.state)["pursuer_0"],
+                                                 ends, ~ends, ends))
+    beta = torch.linspace(-0.75, 0.75, 31, dtype=torch.float64)  # inside the cone |beta| < asin(1/1.4)
+    grid = torch.stack([torch.full_like(beta, 7.0), beta], -1)
+    error = (agent.greedy(state, grid.expand(L, -1, -1)) - others["pursuer_0"](grid)).abs()
+    assert bool((error.median(-1).values < 0.3).all()), error.median(-1).values
+    starts = rng.learner_keys(7, 100)
+    classical = play(game, others, starts, 1).capture_time.isfinite().double().mean().item()
+    learned = {**others, **dict.fromkeys(game.pursuer_roles, lambda o: agent.greedy(state, o))}
+    rates = play(game, learned, starts, L).capture_time.isfinite().double().mean(-1)
+    assert classical == pytest.approx(0.80) and bool((rates >= classical - 0.05).all()), rates
+
+
 @pytest.mark.slow
-def test_learned_pursuers_steer_better_than_untrained_ones():
-    """After 100 games, every learned pursuer's greedy return (its reward: the heading's match with the intercept
-    heading where it can capture, the relative speed elsewhere) beats the untrained one's on the selection starts."""
-    cfg = to_config(compose(["game=multi_pursuer", "game.pursuers=4", "learners=2", "train.episodes=100",
-                             "train.compile=false", "eval.every=0"]))
-    trainer, fresh = Trainer(cfg), Trainer(cfg)
-    trainer.train()
-    for role in trainer.learning:
-        trained = -trainer.scoring.score(role, trainer.agents[role].policy())[0]
-        untrained = -fresh.scoring.score(role, fresh.agents[role].policy())[0]
-        assert (trained > untrained + 10.0).all(), (role, trained, untrained)
+def test_learned_pursuers_capture_as_often_as_classical_ones_in_the_line_of_sight_frame():
+    """The issue's target through the trainer (4 learners, 300 games, four pursuers, line-of-sight frame, 3 sets on
+    the distance and 7 on beta): the median learner's final controllers capture at least as often as the classical
+    pursuers, less 5 points, over 100 evaluation starts; in the definition's absolute frame none does."""
+    short = ["game.pursuers=4", "learners=4", "train.episodes=300", "train.compile=false", "eval.every=0",
+             "game.eval_starts=100"]
+    rates = {}
+    for frame, sets in (("line_of_sight", "[3,7]"), ("absolute", "[3,3,7]")):
+        trainer = Trainer(to_config(compose(["game=multi_pursuer", f"game.frame={frame}", f"method.n_mfs={sets}",
+                                             *short])))
+        trainer.train()
+        rates[frame] = build_results(trainer)["capture_rate"]
+    classical = rates["line_of_sight"]["classical"]
+    assert rates["absolute"]["classical"] == classical
+    assert float(np.median(rates["line_of_sight"]["learned"])) >= classical - 0.05, rates
+    assert max(rates["absolute"]["learned"]) < classical - 0.05, rates
 
 
 def test_the_line_of_sight_frame_sees_beta_and_steers_from_the_line_of_sight():
@@ -223,3 +264,40 @@ def test_pettingzoo_api_passes_in_the_line_of_sight_frame():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_api_test(MultiPursuerParallelEnv(pursuers=3, frame="line_of_sight"), num_cycles=60)
+
+
+def test_method_n_mfs_takes_one_count_per_input():
+    cfg = to_config(compose(["game=multi_pursuer", "game.frame=line_of_sight", "method.n_mfs=[3,7]"]))
+    trainer = Trainer(cfg)
+    actor = trainer.agents["pursuer_0"].actor
+    assert actor.antecedent.counts == (3, 7) and actor.consequents.shape[-2] == 21  # 3 x 7 rules
+    centers = actor.antecedent.centers[0].detach()
+    assert centers[0, :3].tolist() == pytest.approx([0.0, 5.0, 10.0])  # distance over [0, r_max]
+    assert centers[1].tolist() == pytest.approx([math.pi * (k / 3 - 1) for k in range(7)])  # beta over [-pi, pi]
+    full = to_config(compose(["game=multi_pursuer", "method.n_mfs=[3,3,7]"]))  # the code's 63 (+1) rules
+    assert Trainer(full).agents["pursuer_1"].actor.consequents.shape[-2] == 63
+    with pytest.raises(ValueError, match=r"method.n_mfs has one count per input: 3 for \['dx', 'dy', "
+                                         r"'evader_heading'\] \(game.frame=absolute\), got \[3, 7\]"):
+        to_config(compose(["game=multi_pursuer", "method.n_mfs=[3,7]"]))
+    with pytest.raises(ValueError, match=r"method.n_mfs must be an integer in \[2, 9\] or a list of them"):
+        FACLConfig(n_mfs=[3, 1])
+    with pytest.raises(ValueError, match=r"one count per input is FACL's and RGFACL's"):
+        to_config(compose(["game=multi_pursuer", "game.frame=line_of_sight", "method=qlfis", "method.n_mfs=[3,7]"]))
+
+
+def test_per_input_sets_have_the_closed_form_gradients():
+    from fuzzytorch.nn import TSK
+
+    torch.manual_seed(0)
+    tsk = TSK(3, 1, (3, 2, 4), learners=2, dtype=torch.float64)
+    with torch.no_grad():
+        tsk.consequents.normal_()
+    x = torch.randn(2, 5, 3, dtype=torch.float64)
+    y, grads = tsk.output_and_gradients(x)
+    params = {k: v.detach().clone().requires_grad_(True) for k, v in tsk.named_parameters()}
+    out = torch.func.functional_call(tsk, params, (x,))
+    torch.testing.assert_close(y, out[..., 0].detach(), rtol=0.0, atol=1e-12)
+    for name in tsk.PARAMETERS:
+        want = torch.autograd.grad(out[1, 2, 0], params[name], retain_graph=True)[0][1]
+        torch.testing.assert_close(grads[name][1, 2].detach(), want, rtol=0.0, atol=1e-12)
+    assert grads["antecedent.centers"][..., 0, 3].abs().max() == 0  # input 0 has 3 sets: the 4th is not used

@@ -17,8 +17,10 @@ each method's file keeps only its critic and what its actor's signal adds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -48,7 +50,8 @@ class FuzzyActorCriticConfig:
             multi-pursuer code: 0.999 a game).
         exploration_std_decay: null (``exploration_decay`` decides), or a factor in (0, 1]: σ_n is
             ``exploration_std × exploration_std_decay^(i−1)`` in episode ``i`` (their code: 0.99 a game).
-        n_mfs: Gaussian sets per input (3: N, Z, P).
+        n_mfs: Gaussian sets per input (3: N, Z, P), or one count per input (a list, in the order of the inputs) where
+            the inputs come from the game's observation space (``method.inputs`` or the game's choice).
         bootstrap_on_truncation: at the 60 s time limit, bootstrap from the next state's value (the limit is not a
             terminal state of the game); False treats it as terminal.
         tune_inputs: tune the sets' centres and widths as well as the consequents (the paper tunes both).
@@ -68,7 +71,7 @@ class FuzzyActorCriticConfig:
     exploration_decay: str = "none"
     lr_decay: float | None = None
     exploration_std_decay: float | None = None
-    n_mfs: int = 3
+    n_mfs: Any = 3  # int, or list[int] one per input
     bootstrap_on_truncation: bool = True
     tune_inputs: bool = True
     delta_range: float = 1.0
@@ -86,7 +89,14 @@ class FuzzyActorCriticConfig:
         for name in ("lr_decay", "exploration_std_decay"):
             if getattr(self, name) is not None:
                 check_range(p, name, getattr(self, name), 0.0, 1.0, low_open=True)
-        check_range(p, "n_mfs", self.n_mfs, 2, 9)
+        if isinstance(self.n_mfs, int):
+            check_range(p, "n_mfs", self.n_mfs, 2, 9)
+        elif not (isinstance(self.n_mfs, list | tuple) and self.n_mfs and all(
+                isinstance(m, int) and not isinstance(m, bool) and 2 <= m <= 9 for m in self.n_mfs)):
+            raise ValueError(f"method.n_mfs must be an integer in [2, 9] or a list of them (one per input), got "
+                             f"{self.n_mfs!r}")
+        else:
+            self.n_mfs = [int(m) for m in self.n_mfs]
         for name in ("delta_range", "delta_dot_range", "mf_overlap"):
             check_range(p, name, getattr(self, name), 0, None, low_open=True)
 
@@ -116,11 +126,20 @@ def state_sets(cfg: FuzzyActorCriticConfig, distance_range: float | None = None)
     """The initial sets of the state inputs, ``(centres, widths, names)`` per input: δ and δ̇, and with
     ``distance_range`` the distance ``D`` (:func:`distance_sets`, §8's future work) — the inputs that the actor
     and the critic share on the two-car game when no :class:`~fuzzytorch.agents.inputs.FuzzyInputs` are given."""
+    uniform_mfs(cfg, "the two-car game's inputs (delta, delta_dot[, D])")
     inputs = [("delta", symmetric_sets(cfg.n_mfs, cfg.delta_range, cfg.mf_overlap)),
               ("delta_dot", symmetric_sets(cfg.n_mfs, cfg.delta_dot_range, cfg.mf_overlap))]
     if distance_range is not None:
         inputs.append(("D", distance_sets(cfg.n_mfs, distance_range, cfg.mf_overlap)))
     return [c for _, (c, _) in inputs], [s for _, (_, s) in inputs], [name for name, _ in inputs]
+
+
+def uniform_mfs(cfg: FuzzyActorCriticConfig, where: str) -> int:
+    """``cfg.n_mfs`` where every input needs one count (``where`` names them); a list is refused."""
+    if not isinstance(cfg.n_mfs, int):
+        raise ValueError(f"method.n_mfs={list(cfg.n_mfs)}: one count per input is FACL's and RGFACL's, on a game's "
+                         f"observation inputs; {where} take one integer")
+    return cfg.n_mfs
 
 
 def paper_inputs(cfg: FuzzyActorCriticConfig, distance_range: float | None = None) -> FuzzyInputs:
@@ -156,12 +175,13 @@ def build_fuzzy_actor(cfg: FuzzyActorCriticConfig, learners: int, dtype: torch.d
                       output_name: str = "u", distance_range: float | None = None,
                       inputs: FuzzyInputs | None = None) -> TSK:
     """The FLC of §5.1: zero-order TSK on ``inputs`` (default: (δ, δ̇), with ``distance_range`` also the distance
-    ``D``, :func:`paper_inputs`), ``n_mfs`` sets per input, consequents all ``initial_consequents``."""
+    ``D``, :func:`paper_inputs`), their sets (``n_mfs`` per input, or the inputs' own counts), consequents all
+    ``initial_consequents``."""
     inputs = paper_inputs(cfg, distance_range) if inputs is None else inputs
     n = len(inputs.names)
     return TSK(
-        n, 1, cfg.n_mfs, learners=learners, centers=inputs.centers, sigmas=inputs.sigmas,
-        consequents=torch.full((cfg.n_mfs ** n, 1), cfg.initial_consequents, dtype=torch.float64),
+        n, 1, inputs.n_mfs, learners=learners, centers=inputs.centers, sigmas=inputs.sigmas,
+        consequents=torch.full((math.prod(inputs.counts), 1), cfg.initial_consequents, dtype=torch.float64),
         input_names=list(inputs.names), output_names=[output_name], dtype=dtype, device=device,
     )
 

@@ -35,8 +35,10 @@ class FuzzyInputs:
     Attributes:
         names: the observations the agent sees, in order.
         index: their positions in the game's observation vector.
-        centers, sigmas: the initial sets, ``(len(names), n_mfs)`` float64.
+        centers, sigmas: the initial sets, ``(len(names), n_mfs)`` float64 (``n_mfs`` the largest count; an
+            input with fewer sets repeats its last one, unused).
         mirrored: per input, whether the game's mirror symmetry flips its sign (None: the game has none).
+        counts: the sets of each input (default: ``n_mfs`` on every input).
     """
 
     names: tuple[str, ...]
@@ -44,14 +46,25 @@ class FuzzyInputs:
     centers: Tensor
     sigmas: Tensor
     mirrored: tuple[bool, ...] | None = None
+    counts: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
+        if self.counts is None:
+            object.__setattr__(self, "counts", (int(self.centers.shape[1]),) * n)
+        if len(self.counts) != n or max(self.counts) != self.centers.shape[1]:
+            raise ValueError(f"FuzzyInputs.counts needs one count per name ({n}), the largest the sets' "
+                             f"{self.centers.shape[1]}, got {self.counts}")
         if len(self.index) != n or tuple(self.centers.shape[:1]) != (n,) or self.sigmas.shape != self.centers.shape:
             raise ValueError(f"FuzzyInputs needs one index and one row of centres and widths per name ({n}), got "
                              f"{len(self.index)} and {tuple(self.centers.shape)} / {tuple(self.sigmas.shape)}")
         if self.mirrored is not None and len(self.mirrored) != n:
             raise ValueError(f"FuzzyInputs.mirrored needs one flag per name ({n}), got {len(self.mirrored)}")
+
+    @property
+    def n_mfs(self) -> int | tuple[int, ...]:
+        """The sets per input: one integer where every input has as many, else :attr:`counts`."""
+        return self.counts[0] if len(set(self.counts)) == 1 else self.counts
 
     def __call__(self, obs: Tensor) -> Tensor:
         """The agent's inputs ``(…, len(names))`` of observations ``(…, n_obs)`` (a slice where they are adjacent)."""
@@ -61,7 +74,7 @@ class FuzzyInputs:
         return obs[..., list(self.index)]
 
 
-def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int = 3, overlap: float = 0.75,
+def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int | Sequence[int] = 3, overlap: float = 0.75,
                  ranges: Mapping[str, Sequence[float]] | None = None,
                  mirrored: Sequence[bool] | None = None) -> FuzzyInputs:
     """The inputs of a fuzzy agent over the observations ``names`` (default: all) of ``space``.
@@ -69,12 +82,14 @@ def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int = 3, over
     Args:
         space: the role's observation space (a :class:`~fuzzytorch.games.protocol.Box`).
         names: the observations to see, by name.
-        n_mfs: sets per input; overlap: each set's width as a fraction of the spacing of the centres.
+        n_mfs: sets per input, one integer or one per name; overlap: each set's width as a fraction of the
+            spacing of the centres.
         ranges: ``{name: (low, high)}`` spans that replace the space's ranges for those observations.
         mirrored: per observation of the space, whether the game's mirror symmetry flips it.
 
     Raises:
-        ValueError: an unknown observation name, or a range that is not ``low < high``.
+        ValueError: an unknown observation name, a range that is not ``low < high``, or ``n_mfs`` counts that are
+            not one per name.
     """
     names = tuple(space.names if names is None else names)
     spans = dict(zip(space.names, space.ranges(), strict=True)) if names else {}
@@ -89,6 +104,17 @@ def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int = 3, over
     if unknown or not names:
         raise ValueError(f"the inputs must be observations of {list(space.names)}, got {list(names)}")
     index = tuple(space.names.index(name) for name in names)
-    sets = [even_sets(*spans[name], n_mfs, overlap) for name in names]
+    counts = (n_mfs,) * len(names) if isinstance(n_mfs, int) else tuple(int(m) for m in n_mfs)
+    if len(counts) != len(names):
+        raise ValueError(f"method.n_mfs has one count per input: {len(names)} for the inputs {list(names)}, got "
+                         f"{list(n_mfs)}")
+    sets = [even_sets(*spans[name], m, overlap) for name, m in zip(names, counts, strict=True)]
+    size = max(counts)
+    centers, sigmas = (torch.stack([_pad(t[k], size) for t in sets]) for k in (0, 1))
     flags = None if mirrored is None else tuple(bool(mirrored[i]) for i in index)
-    return FuzzyInputs(names, index, torch.stack([c for c, _ in sets]), torch.stack([s for _, s in sets]), flags)
+    return FuzzyInputs(names, index, centers, sigmas, flags, counts)
+
+
+def _pad(values: Tensor, size: int) -> Tensor:
+    """``(m,)`` -> ``(size,)``, repeating the last value (sets an input with fewer sets does not use)."""
+    return torch.cat([values, values[-1:].expand(size - values.shape[0])])

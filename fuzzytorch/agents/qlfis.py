@@ -29,6 +29,7 @@ from fuzzytorch.agents.actor_critic import (
     check_observed,
     exploration_signal,
     symmetric_sets,
+    uniform_mfs,
 )
 from fuzzytorch.agents.base import State, Transition, prefixed, sub
 from fuzzytorch.agents.inputs import FuzzyInputs
@@ -70,6 +71,7 @@ class QLFISOptions(FuzzyActorCriticConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        uniform_mfs(self, "QLFIS's and Dai's critics (the inputs and the action)")
         p = "method"
         check_range(p, "lam", self.lam, 0, 1)
         check_choice(p, "actor_signal", self.actor_signal, ("td_error", "advantage", "reward", "value_td_error"))

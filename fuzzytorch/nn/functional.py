@@ -213,17 +213,19 @@ def tsk_firing(x: Tensor, centers: Tensor, sigmas: Tensor) -> Tensor:
 
 
 def tsk_output_and_gradients(x: Tensor, centers: Tensor, sigmas: Tensor, consequents: Tensor,
-                             order: int = 0) -> TSKGradients:
+                             order: int = 0, n_mfs: Sequence[int] | None = None) -> TSKGradients:
     """A single-output TSK's output and ``∂y/∂φ`` for every parameter and batch element, eqs. (25), (28), (29).
 
     ``consequents`` must have ``O = 1``.  With the learners as the batch (``x`` ``(L, N)``, parameters
-    ``(L, …)``) this is each learner's gradient, ready for a TD(λ) update.
+    ``(L, …)``) this is each learner's gradient, ready for a TD(λ) update.  With ``n_mfs`` (one count per input,
+    :func:`grid_log_firing`'s layout) input ``i`` uses its first ``n_mfs[i]`` sets of the ``(…, N, max)``
+    parameters; the sets it does not use get a zero gradient.
     """
     if consequents.shape[-1 if order == 0 else -2] != 1:
         raise ValueError(f"tsk_output_and_gradients needs a single-output system, got consequents of shape "
                          f"{tuple(consequents.shape)}")
-    y, saved = _forward(x, centers, sigmas, consequents, order)
-    grads = _backward(saved, torch.ones_like(y), order)
+    y, saved = _forward(x, centers, sigmas, consequents, order, n_mfs)
+    grads = _backward(saved, torch.ones_like(y), order, n_mfs)
     return TSKGradients(y.squeeze(-1), grads["centers"], grads["sigmas"], grads["consequents"])
 
 
@@ -278,13 +280,20 @@ def _softmax_over_rules(log_w: Tensor) -> Tensor:
     return torch.softmax(log_w.movedim(0, -1), dim=-1).movedim(-1, 0)
 
 
-def _per_set(per_rule: Tensor, n_inputs: int, n_mfs: int) -> Tensor:
+def _per_set(per_rule: Tensor, n_inputs: int, n_mfs: int, counts: Sequence[int] | None = None) -> Tensor:
     """``(R, *B)`` -> ``(N, M, *B)``: for each set, the sum over the rules that use it (the sets are shared by
-    the rules, Fig. 2, so a set's gradient sums over them)."""
+    the rules, Fig. 2, so a set's gradient sums over them); with ``counts`` (sets per input, ``M`` their largest)
+    the sets an input does not use get 0."""
     if n_inputs == 1:  # (``sum(dim=[])`` would sum everything)
-        return per_rule.unsqueeze(0)
-    grid = per_rule.unflatten(0, (n_mfs,) * n_inputs)
-    return torch.stack([grid.sum(dim=[j for j in range(n_inputs) if j != i]) for i in range(n_inputs)])
+        return per_rule.unsqueeze(0) if counts is None else _padded(per_rule, n_mfs)
+    grid = per_rule.unflatten(0, (n_mfs,) * n_inputs if counts is None else tuple(counts))
+    sums = [grid.sum(dim=[j for j in range(n_inputs) if j != i]) for i in range(n_inputs)]
+    return torch.stack(sums if counts is None else [_padded(t, n_mfs) for t in sums])
+
+
+def _padded(per_set: Tensor, size: int) -> Tensor:
+    """``(m, *B)`` -> ``(size, *B)`` with zeros for the sets beyond ``m``."""
+    return torch.cat([per_set, per_set.new_zeros((size - per_set.shape[0], *per_set.shape[1:]))])
 
 
 def _aligned(*tensors: tuple[Tensor, int]) -> list[Tensor]:
@@ -294,11 +303,12 @@ def _aligned(*tensors: tuple[Tensor, int]) -> list[Tensor]:
     return [t.reshape((1,) * (rank - t.dim() + trailing) + tuple(t.shape)) for t, trailing in tensors]
 
 
-def _forward(x: Tensor, centers: Tensor, sigmas: Tensor, consequents: Tensor, order: int) -> tuple[Tensor, dict]:
+def _forward(x: Tensor, centers: Tensor, sigmas: Tensor, consequents: Tensor, order: int,
+             n_mfs: Sequence[int] | None = None) -> tuple[Tensor, dict]:
     _check_order(order)
     x, centers, sigmas, consequents = _aligned((x, 1), (centers, 2), (sigmas, 2), (consequents, 2 + order))
     log_mu, z, widths, sigmas_f = _antecedent(x, centers, sigmas)
-    firing = _softmax_over_rules(_grid(log_mu))  # eq. (12), (R, *B)
+    firing = _softmax_over_rules(_grid(log_mu, n_mfs))  # eq. (12), (R, *B)
     y, rule_out, k, x1 = _defuzzify(firing, x, consequents, order)
     saved = {"z": z, "widths": widths, "sigmas": sigmas_f, "firing": firing, "rule_out": rule_out, "y": y,
              "k": k, "x1": x1}
@@ -327,13 +337,14 @@ def _defuzzify(firing: Tensor, x: Tensor, consequents: Tensor, order: int
     return y, rule_out, k, x1
 
 
-def _backward(saved: dict, grad_output: Tensor, order: int) -> dict[str, Tensor]:
+def _backward(saved: dict, grad_output: Tensor, order: int, counts: Sequence[int] | None = None
+              ) -> dict[str, Tensor]:
     """Closed-form vector–Jacobian products, each ``(*B, …)`` (not yet summed to the parameters' shapes)."""
     z, widths, firing = saved["z"], saved["widths"], saved["firing"]
     g = grad_output.movedim(-1, 0)  # (O, *B)
     n_inputs, n_mfs = z.shape[:2]
     # w̄_l Σ_o g_o (f_lo − y_o): the common factor of eqs. (28)–(29), per rule, then summed per set.
-    shared = _per_set(firing * (g * (saved["rule_out"] - saved["y"])).sum(1), n_inputs, n_mfs)
+    shared = _per_set(firing * (g * (saved["rule_out"] - saved["y"])).sum(1), n_inputs, n_mfs, counts)
     d_log_mu = shared * 2 * z / widths
     grads = {
         "centers": _sets_last(d_log_mu),  # eq. (29)

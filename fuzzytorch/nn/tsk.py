@@ -170,6 +170,8 @@ class TSK(nn.Module):
         self.rules = rule_base.to(device)
         # The paper's model: the closed-form gradients of eqs. (25), (28), (29) apply.
         self._closed_form = rules == "grid" and rule_base.uniform and membership == "gaussian" and firing == "product"
+        # ... and their per-set gradients with counts that differ per input (output_and_gradients)
+        self._closed_gradients = rules == "grid" and membership == "gaussian" and firing == "product"
         self.input_names = list(input_names) if input_names is not None else [f"x{i + 1}" for i in range(in_features)]
         self.output_names = (
             list(output_names) if output_names is not None else (["y"] if out_features == 1 else
@@ -286,8 +288,8 @@ class TSK(nn.Module):
         """The output ``(L, *)`` of a single-output system and the closed-form ``∂y/∂φ`` of every parameter, per
         batch element (eqs. (25), (28), (29); :func:`fuzzytorch.nn.functional.tsk_output_and_gradients`).
 
-        Only for the paper's model (Gaussian sets, a grid with one ``n_mfs``, the product): other layers have no
-        closed form; differentiate them with autograd or ``torch.func``.
+        Only for the paper's model (Gaussian sets, a grid, the product; one ``n_mfs`` or one per input): other
+        layers have no closed form; differentiate them with autograd or ``torch.func``.
 
         Args:
             x: inputs ``(L, *, N)`` (``(*, N)`` without learners).
@@ -300,7 +302,7 @@ class TSK(nn.Module):
             input per learner (``x`` ``(L, N)``) that is exactly the parameter's shape, each learner's own gradient.
         """
         check_input(x, self.learners, self.in_features, type(self).__name__)
-        if not self._closed_form:
+        if not self._closed_gradients:
             raise ValueError(f"output_and_gradients needs the closed form of Gaussian sets on a grid with the "
                              f"product firing; this TSK has rules={self.rule_base!r}, n_mfs={self.n_mfs}, "
                              f"firing={self.firing!r}, membership={self.membership!r}: use autograd or torch.func")
@@ -308,7 +310,8 @@ class TSK(nn.Module):
         if self.out_features != 1:
             raise ValueError(f"output_and_gradients needs out_features=1, this TSK has {self.out_features}")
         views = self._views(x, params)
-        out = F.tsk_output_and_gradients(x, *(views[name] for name in self.PARAMETERS), self.order)
+        counts = None if self.rules.uniform else self.rules.counts
+        out = F.tsk_output_and_gradients(x, *(views[name] for name in self.PARAMETERS), self.order, counts)
         return out.output, dict(zip(self.PARAMETERS, (out.centers, out.sigmas, out.consequents), strict=True))
 
     # ------------------------------------------------------------------------------------------------- reading

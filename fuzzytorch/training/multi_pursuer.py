@@ -64,13 +64,21 @@ class MultiPursuerGameConfig:
 
     def check_method(self, method: Any) -> None:
         """A fuzzy method that builds its inputs from the observation space, or ``classical``; a mirror-symmetric one
-        refused (the game has no mirror)."""
+        refused (the game has no mirror), and ``method.n_mfs`` as a list with one count per input."""
         from fuzzytorch.agents import METHODS
 
         able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
         if method.name != "classical" and not METHODS[method.name].observation_inputs:
             raise ValueError(f"game=multi_pursuer takes method=classical or one of {able}, got {method.name}")
-        check_mirror(method, self.name, hasattr(self.protocol_game(None, None), "mirrored"))
+        game = self.protocol_game(None, None)
+        check_mirror(method, self.name, hasattr(game, "mirrored"))
+        counts = getattr(method, "n_mfs", None)
+        if isinstance(counts, list):  # one count per input, in the order of the inputs
+            space = game.observation_space("pursuer_0")
+            names = list(method.inputs) if method.inputs is not None else list(space.names)
+            if len(counts) != len(names):
+                raise ValueError(f"method.n_mfs has one count per input: {len(names)} for {names} "
+                                 f"(game.frame={self.frame}), got {counts}")
 
     def evaluation_keys(self, device: Any = "cpu") -> torch.Tensor:
         """The keys of the evaluation starts (one start for ``start=matlab``)."""
