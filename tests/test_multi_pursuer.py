@@ -274,8 +274,8 @@ def test_method_n_mfs_takes_one_count_per_input():
     centers = actor.antecedent.centers[0].detach()
     assert centers[0, :3].tolist() == pytest.approx([0.0, 5.0, 10.0])  # distance over [0, r_max]
     assert centers[1].tolist() == pytest.approx([math.pi * (k / 3 - 1) for k in range(7)])  # beta over [-pi, pi]
-    full = to_config(compose(["game=multi_pursuer", "method.n_mfs=[3,3,7]"]))  # the code's 63 (+1) rules
-    assert Trainer(full).agents["pursuer_1"].actor.consequents.shape[-2] == 63
+    full = to_config(compose(["game=multi_pursuer"]))  # the default: the code's 3, 3, 7 sets, 63 (+1) rules
+    assert full.method.n_mfs == [3, 3, 7] and Trainer(full).agents["pursuer_1"].actor.consequents.shape[-2] == 63
     with pytest.raises(ValueError, match=r"method.n_mfs has one count per input: 3 for \['dx', 'dy', "
                                          r"'evader_heading'\] \(game.frame=absolute\), got \[3, 7\]"):
         to_config(compose(["game=multi_pursuer", "method.n_mfs=[3,7]"]))
