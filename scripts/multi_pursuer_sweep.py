@@ -69,13 +69,14 @@ def shadowing(n: int, starts: int = 200) -> tuple[float, float | None]:
     return capture_rate(times), median_time(times)
 
 
-def best_fit(n: int, frame: str, n_mfs: int, starts: int = 400) -> tuple[float, float]:
+def best_fit(n: int, frame: str, n_mfs: int | list[int], starts: int = 400) -> tuple[float, float]:
     """What a learner's controller can express at all: the least-squares fit of a fuzzy actor's consequents (the
-    learner's own sets, ``n_mfs`` on each of its inputs, :func:`~fuzzytorch.agents.actor_critic.configured_inputs`)
-    to the heading the reward asks for (the intercept where the pursuer can capture, the evader's heading elsewhere)
-    over the states the shadowing pursuers visit from ``starts`` ring starts (not the evaluation starts), fitted
-    around the circle (the error wrapped, refitted 30 times); returns the fit's RMS heading error (rad) and the
-    capture rate of ``n`` pursuers playing it over the evaluation starts."""
+    learner's own sets, ``n_mfs`` on each of its inputs or one count per input,
+    :func:`~fuzzytorch.agents.actor_critic.configured_inputs`) to the heading the reward asks for (the intercept
+    where the pursuer can capture, the evader's heading elsewhere) over the states the shadowing pursuers visit from
+    ``starts`` ring starts (not the evaluation starts), fitted around the circle (the error wrapped, refitted 30
+    times); returns the fit's RMS heading error (rad) and the capture rate of ``n`` pursuers playing it over the
+    evaluation starts."""
     from fuzzytorch import rng
     from fuzzytorch.agents.actor_critic import build_fuzzy_actor, configured_inputs
     from fuzzytorch.agents.facl import FACLConfig
@@ -219,10 +220,11 @@ def main() -> None:
         print("| n | frame | sets per input | rules | RMS heading error of the best fit (rad) | its capture rate |")
         print("|---|---|---|---|---|---|")
         for n in args.pursuers:
-            for frame, n_mfs in (("absolute", 3), ("absolute", 5), ("absolute", 7), ("line_of_sight", 3),
-                                 ("line_of_sight", 7)):
+            for frame, n_mfs in (("absolute", 3), ("absolute", [3, 3, 7]), ("absolute", 5), ("absolute", 7),
+                                 ("line_of_sight", 3), ("line_of_sight", [3, 7]), ("line_of_sight", 7)):
                 error, rate = best_fit(n, frame, n_mfs)
-                rules = n_mfs ** (3 if frame == "absolute" else 2)
+                counts = n_mfs if isinstance(n_mfs, list) else [n_mfs] * (3 if frame == "absolute" else 2)
+                rules = math.prod(counts)
                 print(f"| {n} | {frame} | {n_mfs} | {rules} | {error:.3f} | {rate:.3f} |", flush=True)
         return
     rows = []
