@@ -26,10 +26,10 @@ from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play, plays
 
 @dataclass
 class MultiPursuerGameConfig:
-    """``game=multi_pursuer game.pursuers=n``: those fields of :class:`MultiPursuerGame` that a run varies
-    (``start``: ``ring`` or ``matlab``; the others at the game's defaults), and ``eval_starts``, the starts
-    ``results.json``'s capture rates are measured over (the game's own ring starts from the keys of
-    :data:`~fuzzytorch.training.scoring.EVALUATION_SEED`; one for ``start=matlab``)."""
+    """``game=multi_pursuer game.pursuers=n``: those fields of :class:`MultiPursuerGame` that a run varies (``start``:
+    ``ring`` or ``matlab``; ``frame``: ``absolute`` or ``line_of_sight``; the others at the game's defaults), and
+    ``eval_starts``, the starts ``results.json``'s capture rates are measured over (the game's own ring starts from the
+    keys of :data:`~fuzzytorch.training.scoring.EVALUATION_SEED`; one for ``start=matlab``)."""
 
     name: str = "multi_pursuer"
     pursuers: int = 3
@@ -37,6 +37,7 @@ class MultiPursuerGameConfig:
     start: str = "ring"
     ring: list[float] = field(default_factory=lambda: [5.0, 10.0])
     jitter: float = 0.0
+    frame: str = "absolute"  # or line_of_sight (ours): what the pursuers see and steer by
     eval_starts: int = 200
 
     def __post_init__(self) -> None:
@@ -44,7 +45,7 @@ class MultiPursuerGameConfig:
         check_range("game", "eval_starts", self.eval_starts, 1, None)
 
     def protocol_game(self, cfg: Any, dtype: Any) -> MultiPursuerGame:
-        return MultiPursuerGame(self.pursuers, self.start, tuple(self.ring), self.jitter,
+        return MultiPursuerGame(self.pursuers, self.start, tuple(self.ring), self.jitter, frame=self.frame,
                                 evader_speed=self.evader_speed, dtype=dtype or torch.float64)
 
     @property
@@ -63,13 +64,21 @@ class MultiPursuerGameConfig:
 
     def check_method(self, method: Any) -> None:
         """A fuzzy method that builds its inputs from the observation space, or ``classical``; a mirror-symmetric one
-        refused (the game has no mirror)."""
+        refused (the game has no mirror), and ``method.n_mfs`` as a list with one count per input."""
         from fuzzytorch.agents import METHODS
 
         able = sorted(k for k, m in METHODS.items() if m.observation_inputs)
         if method.name != "classical" and not METHODS[method.name].observation_inputs:
             raise ValueError(f"game=multi_pursuer takes method=classical or one of {able}, got {method.name}")
-        check_mirror(method, self.name, hasattr(self.protocol_game(None, None), "mirrored"))
+        game = self.protocol_game(None, None)
+        check_mirror(method, self.name, hasattr(game, "mirrored"))
+        counts = getattr(method, "n_mfs", None)
+        if isinstance(counts, list):  # one count per input, in the order of the inputs
+            space = game.observation_space("pursuer_0")
+            names = list(method.inputs) if method.inputs is not None else list(space.names)
+            if len(counts) != len(names):
+                raise ValueError(f"method.n_mfs has one count per input: {len(names)} for {names} "
+                                 f"(game.frame={self.frame}), got {counts}")
 
     def evaluation_keys(self, device: Any = "cpu") -> torch.Tensor:
         """The keys of the evaluation starts (one start for ``start=matlab``)."""
