@@ -418,6 +418,8 @@ def main() -> None:
     parser.add_argument("--comparison-episodes", type=int, default=None,
                         help="episodes of each comparison run (default 1000, --quick 100)")
     args = parser.parse_args()
+    if args.classic_unroll < 0:
+        parser.error(f"--classic-unroll must be >= 0 (0: eager only), got {args.classic_unroll}")
     quick = args.quick
     args.seconds = 1.5 if quick else 4.5
     args.learners = args.learners or ([1, 64, 1024] if quick else [1, 64, 1024, 4096])

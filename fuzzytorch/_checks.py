@@ -47,3 +47,16 @@ def check_mirror(method: object, game: str, mirrored: bool) -> None:
     if symmetry != "none" and not mirrored:
         raise ValueError(f"method.symmetry={symmetry} needs a game with a mirror symmetry; game={game} has none: "
                          f"use method.symmetry=none")
+
+
+def check_set_counts(method: object, game: str, inputs: dict[str, tuple[str, ...]]) -> None:
+    """Refuses (``ValueError``) ``method.n_mfs`` given as a list whose length is not the number of inputs of every
+    learning role (``inputs``: role -> its input names; ``method.inputs``, where set, names them instead)."""
+    counts = getattr(method, "n_mfs", None)
+    if not isinstance(counts, (list, tuple)):
+        return
+    for role, names in inputs.items():
+        names = list(method.inputs) if getattr(method, "inputs", None) is not None else list(names)
+        if len(counts) != len(names):
+            raise ValueError(f"method.n_mfs has one count per input: {len(names)} for {names} ({role} of "
+                             f"game={game}), got {list(counts)}")

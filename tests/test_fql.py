@@ -228,7 +228,7 @@ def test_learns_cartpole_quickly() -> None:
 
 
 @pytest.mark.learning
-def test_the_mirror_tied_q_function_learns_cartpole_faster() -> None:
+def test_the_mirror_tied_q_function_passes_300_at_the_reduced_budget() -> None:
     """``symmetry=q`` (CartPole's default) at the reduced budget above: every transition teaches both sides of the
     mirror (measured: a median greedy return of 449 and 5 of 8 above 400, against 169 and 1 of 8 without it, the
     same seeds)."""

@@ -109,7 +109,8 @@ def test_selection_games_loaded_from_the_compile_cache_score_what_the_fresh_buil
     """What a new process does: the greedy games' package read back from the cache directory (no export, no
     compile) plays every game of the batch as the package this process built (or loaded) first, bit for bit;
     tests/test_compile_cache.py does it across processes of ``python train.py``."""
-    if compile_cache.cache_directory() is None or compile_cache.os.environ.get(compile_cache.AOT_ENV) == "off":
+    aot = compile_cache.os.environ.get(compile_cache.AOT_ENV, "").strip().lower()
+    if compile_cache.cache_directory() is None or aot in compile_cache.OFF:
         pytest.skip("the compile cache or the ahead-of-time compile is off")
     first = selection_play(case_1_batch)["pursuer"]
     assert getattr(next(iter(case_1_batch.greedy._functions.values())), "loader", None) is not None  # a package

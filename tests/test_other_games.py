@@ -117,3 +117,16 @@ def test_train_py_meets_the_targets_on_the_continuous_games(tmp_path, game, thre
         assert np.median(final) >= threshold
     else:
         assert sum(r >= threshold for r in final) >= passing
+
+
+@pytest.mark.parametrize("overrides, inputs", [
+    (["game=pendulum", "method=facl", "method.n_mfs=[3,7]"], r"3 for \['cos_theta', 'sin_theta', 'theta_dot'\] "
+                                                             r"\(agent of game=pendulum\)"),
+    (["game=case1", "method=facl", "method.n_mfs=[3,3,7]"], r"2 for \['delta', 'delta_dot'\] \(pursuer of "
+                                                            r"game=case1\)"),
+])
+def test_a_list_of_set_counts_of_the_wrong_length_is_refused_at_composition(overrides, inputs):
+    """``method.n_mfs`` as one count per input, on any game: refused when the config is composed (one line through
+    train.py), not when the agent is built."""
+    with pytest.raises(ValueError, match=r"method.n_mfs has one count per input: " + inputs + r", got \["):
+        to_config(compose(overrides))

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from fuzzytorch._checks import check_mirror, check_range
+from fuzzytorch._checks import check_mirror, check_range, check_set_counts
 from fuzzytorch.games import classical_policies
 from fuzzytorch.games.two_cars import TwoCarGame
 from fuzzytorch.training.multi_pursuer import MultiPursuerGameConfig
@@ -55,6 +55,8 @@ class TwoCarHooks:
 
         limit = self.build().max_steer("pursuer")
         check_action_space(method.name, self.name, Box(("steer",), (-limit,), (limit,)), two_cars=True)
+        check_set_counts(method, self.name, {role: ("delta", "delta_dot", "D") if role in self.distance_input
+                                             else ("delta", "delta_dot") for role in self.learning_roles})
 
     def protocol_game(self, cfg: Any, dtype: Any) -> TwoCarGame:
         """The game of the protocol that the trainer plays: the rules, with the evader's training starts."""
@@ -101,6 +103,10 @@ class _ReturnGame:
         symmetric, the game has a mirror (:func:`check_mirror`)."""
         check_action_space(method.name, self.name, self.action_space_probe())
         check_mirror(method, self.name, self.has_mirror())
+        game = self.protocol_game(None, None)
+        check_set_counts(method, self.name, {role: tuple(game.agent_inputs(role) if hasattr(game, "agent_inputs")
+                                                         else game.observation_space(role).names)
+                                             for role in game.roles})
 
     def action_space_probe(self) -> Any:
         game = self.protocol_game(None, None)
