@@ -379,6 +379,37 @@ def test_a_failed_compile_falls_back_to_eager_with_a_warning(caplog, monkeypatch
     assert_same_training(eager, fallback, atol=0)
 
 
+def test_a_package_that_fails_when_called_is_forgotten_and_compiled_just_in_time(tmp_path, caplog, monkeypatch):
+    """A package that loads but whose call raises: its record is removed (no later process loads it), the leaves
+    the loop writes in place are restored, and the chunk (and the greedy games) compile just in time instead;
+    ``torch.compile`` stands in as the function itself, run by ``torch.while_loop`` eagerly."""
+    record = tmp_path / "key.json"
+    record.write_text("{}")
+
+    def failing(*args):
+        for leaf in args[1:]:  # a failure after the loop wrote into the leaves it updates in place
+            if leaf.is_floating_point() and leaf[0].numel() >= engine_module.APART:
+                leaf.add_(1.0)
+        raise RuntimeError("bad package")
+
+    failing.loader, failing.record = object(), record
+    eager = make_trainer(2, episodes=2)
+    eager.train()
+    trainer = make_trainer(2, episodes=2, compile=True)
+    from fuzzytorch.training import greedy as greedy_module
+
+    monkeypatch.setattr(engine_module, "_SHARED", {})  # as in a new process: nothing compiled yet
+    monkeypatch.setattr(greedy_module, "_SHARED", {})
+    monkeypatch.setattr(compile_cache, "compiled_chunk", lambda *a, **k: failing)
+    monkeypatch.setattr(engine_module.torch, "compile", lambda function, **kwargs: function)
+    with caplog.at_level(logging.WARNING, logger="fuzzytorch"):
+        trainer.train()
+    assert "engine: the compiled package failed when called (RuntimeError: bad package)" in caplog.text
+    assert "greedy games: the compiled package failed when called" in caplog.text
+    assert not record.exists() and trainer.engine.compiled and trainer.engine._package_failed
+    assert_same_training(eager, trainer, atol=1e-9)
+
+
 def test_every_engine_compiles_its_own_code_object():
     """Dynamo gives up after 8 compiled variants of one code object: engines must not share theirs."""
     a = engine_module._own_code(make_trainer(1).engine._chunk)

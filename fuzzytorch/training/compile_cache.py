@@ -268,6 +268,7 @@ def compiled_chunk(function: Callable[..., Output], args: Sequence[Tensor], key:
         loaded = _load(directory, key, len(args))
         if loaded is not None:
             log.info("compile cache: loaded the package %s from %s", key, directory)
+            loaded.record = directory / f"{key}.json"  # what forget() removes should its call fail
             return loaded
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as build:
         package = Path(build) / "chunk.pt2"
@@ -281,6 +282,15 @@ def compiled_chunk(function: Callable[..., Output], args: Sequence[Tensor], key:
                 log.warning("engine: could not keep the compiled chunk in %s (%s: %s)", directory,
                             type(error).__name__, error)
     return loaded
+
+
+def forget(function: Callable[..., Output]) -> None:
+    """Remove the record of the package ``function`` was loaded from (if it was), so that no later process loads a
+    package whose call failed (its file goes with the next pruning); a link in its place is removed, never followed."""
+    record = getattr(function, "record", None)
+    if record is not None:
+        with contextlib.suppress(OSError):
+            os.unlink(record)
 
 
 def _keep(directory: Path, key: str, package: Path, inputs: int) -> None:

@@ -228,6 +228,7 @@ class Engine:
         self._lanes_tick = tick if self.lanes == learners else None
         self._make_lanes_tick = lanes_tick
         self.compile_seconds = 0.0
+        self._package_failed = False  # a package's call raised: this engine compiles just in time
         self._packer: Packer | None = None
         self._function: Callable[..., tuple] | None = None
         self.retried = False
@@ -289,7 +290,7 @@ class Engine:
                      self.lanes)
             if self._lanes_tick is None:
                 self._lanes_tick = self._make_lanes_tick(self.lanes)
-            function = self._ahead_of_time(args)
+            function = None if self._package_failed else self._ahead_of_time(args)
             if function is None:
                 function = self._just_in_time()
         else:  # this process compiled (or loaded) it already
@@ -308,6 +309,12 @@ class Engine:
         except Exception as error:  # no C++ compiler, an op inductor cannot lower, …: the same ticks, eagerly
             for leaf, old in zip(apart, saved, strict=True):
                 leaf.copy_(old)
+            if getattr(function, "loader", None) is not None:  # a package that loads but cannot run: never again
+                log.warning("engine: the compiled package failed when called (%s: %s); compiling just in time",
+                            type(error).__name__, error)
+                compile_cache.forget(function)
+                self._package_failed = True
+                return self._compile(args, start)
             if apart:
                 # torch 2.13 cannot trace a torch.func transform (a user's agent taking gradients by torch.func)
                 # in a loop body that writes in place: the same loop with every leaf carried

@@ -159,10 +159,23 @@ class GreedyGames:
             with tracing:
                 out = function(*inputs)
         except Exception as error:  # as the engine: the same games, eagerly
-            log.warning("greedy games: torch.compile failed (%s: %s); playing them eagerly", type(error).__name__,
-                        error)
-            self.compiled = False
-            return None
+            if fresh and getattr(function, "loader", None) is not None:  # a package that cannot run: never again
+                log.warning("greedy games: the compiled package failed when called (%s: %s); compiling them just in "
+                            "time", type(error).__name__, error)
+                compile_cache.forget(function)
+                function = torch.compile(_own_code(games), fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+                try:
+                    with _cacheable_while_loop():
+                        out = function(*inputs)
+                except Exception as again:
+                    error = again
+                else:
+                    error = None
+            if error is not None:
+                log.warning("greedy games: torch.compile failed (%s: %s); playing them eagerly",
+                            type(error).__name__, error)
+                self.compiled = False
+                return None
         if fresh:
             self.compile_seconds += time.perf_counter() - began
             self.compiles += 1
