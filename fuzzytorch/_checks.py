@@ -49,14 +49,16 @@ def check_mirror(method: object, game: str, mirrored: bool) -> None:
                          f"use method.symmetry=none")
 
 
-def check_set_counts(method: object, game: str, inputs: dict[str, tuple[str, ...]]) -> None:
+def check_set_counts(method: object, game: str, inputs: dict[str, tuple[str, ...]], context: str | None = None
+                     ) -> None:
     """Refuses (``ValueError``) ``method.n_mfs`` given as a list whose length is not the number of inputs of every
-    learning role (``inputs``: role -> its input names; ``method.inputs``, where set, names them instead)."""
+    learning role (``inputs``: role -> its input names; ``method.inputs``, where set, names them instead); the
+    message says where (``context``, else the role and the game)."""
     counts = getattr(method, "n_mfs", None)
     if not isinstance(counts, (list, tuple)):
         return
     for role, names in inputs.items():
         names = list(method.inputs) if getattr(method, "inputs", None) is not None else list(names)
         if len(counts) != len(names):
-            raise ValueError(f"method.n_mfs has one count per input: {len(names)} for {names} ({role} of "
-                             f"game={game}), got {list(counts)}")
+            raise ValueError(f"method.n_mfs has one count per input: {len(names)} for {names} "
+                             f"({context or f'{role} of game={game}'}), got {list(counts)}")

@@ -36,6 +36,11 @@ class Played(NamedTuple):
     def done(self) -> Tensor:
         return self.terminated | self.truncated
 
+    @property
+    def capture_step(self) -> Tensor:
+        """The ticks to each game's termination (its capture), −1 where it did not terminate."""
+        return torch.where(self.terminated, self.length, torch.full_like(self.length, -1))
+
 
 def start_games(game: Any, state: Any) -> Played:
     """The carry of :func:`greedy_step` before the first tick: ``state`` (a game's state of batch ``(*B)``), nothing
@@ -149,8 +154,8 @@ def capture_times(
     players = {"pursuer": pursuer_policy, "evader": evader_policy}
     played = play_games(two_cars, game.initial_state(starts), players, tuple(starts.shape[:-1]), game.max_steps,
                         (lambda state: positions.append(_positions(state))) if return_paths else None)
-    capture_step = torch.where(played.terminated, played.length, torch.full_like(played.length, -1))
-    times = _to_seconds(capture_step.tolist(), game.time_step)
+    capture_step = played.capture_step
+    times = to_seconds(capture_step.tolist(), game.time_step)
     if not return_paths:
         return times
     pursuer = torch.stack([p for p, _ in positions], dim=-2)
@@ -162,7 +167,8 @@ def _positions(state: GameState) -> tuple[Tensor, Tensor]:
     return torch.stack((state.x_p, state.y_p), dim=-1), torch.stack((state.x_e, state.y_e), dim=-1)
 
 
-def _to_seconds(steps: Any, time_step: float) -> Any:
+def to_seconds(steps: Any, time_step: float) -> Any:
+    """Capture steps (nested lists; −1: none) as seconds rounded to 10 decimals, None where there was no capture."""
     if isinstance(steps, list):
-        return [_to_seconds(s, time_step) for s in steps]
+        return [to_seconds(s, time_step) for s in steps]
     return None if steps < 0 else round(steps * time_step, 10)

@@ -81,10 +81,17 @@ def intercept(pursuer: Tensor, evader: Tensor, evader_heading: Tensor, speed_rat
         (True, -2.001)
     """
     e = evader.unsqueeze(-2)
-    beta = wrap_angle(line_of_sight(e, pursuer) - evader_heading.unsqueeze(-1))
+    feasible, offset = intercept_offset(wrap_angle(line_of_sight(e, pursuer) - evader_heading.unsqueeze(-1)),
+                                        speed_ratio)
+    return feasible, wrap_angle(line_of_sight(pursuer, e) + offset)
+
+
+def intercept_offset(beta: Tensor, speed_ratio: float) -> tuple[Tensor, Tensor]:
+    """The feasibility and the intercept heading relative to ``LOS(P→E)`` for ``β = wrap(LOS(E→P) − θ_E)``:
+    ``|s| < 1`` and ``|β| < π/2`` with ``s = (v_e/v_p) sin β``, and ``asin(s)`` (``s`` clamped to ``[−1, 1]``).
+    The one place of the capture geometry: :func:`intercept` and the line-of-sight frame's pursuer use it."""
     s = speed_ratio * torch.sin(beta)
-    feasible = (s.abs() < 1.0) & (beta.abs() < math.pi / 2)
-    return feasible, wrap_angle(line_of_sight(pursuer, e) + torch.asin(s.clamp(-1.0, 1.0)))
+    return (s.abs() < 1.0) & (beta.abs() < math.pi / 2), torch.asin(s.clamp(-1.0, 1.0))
 
 
 def pursuer_reward(feasible: Tensor, heading: Tensor, target: Tensor, relative_speed: Tensor) -> Tensor:
@@ -112,10 +119,9 @@ class ClassicalPursuer:
     def __call__(self, obs: Tensor) -> Tensor:
         if self.frame == "line_of_sight":  # relative to LOS(P→E): the intercept asin(r sin β), the evader's π − β
             beta = obs[..., 1]
-            s = self.speed_ratio * torch.sin(beta)
-            feasible = (s.abs() < 1.0) & (beta.abs() < math.pi / 2)
+            feasible, offset = intercept_offset(beta, self.speed_ratio)
             otherwise = wrap_angle(math.pi - beta) if self.shadow else torch.zeros_like(beta)
-            return torch.where(feasible, torch.asin(s.clamp(-1.0, 1.0)), otherwise)
+            return torch.where(feasible, offset, otherwise)
         rel, heading = obs[..., :2], obs[..., 2]
         zero = torch.zeros_like(rel)
         feasible, target = intercept(zero.unsqueeze(-2), rel, heading, self.speed_ratio)

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from fuzzytorch import rng
-from fuzzytorch._checks import check_mirror, check_range
+from fuzzytorch._checks import check_mirror, check_range, check_set_counts
 from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play, plays
 
 
@@ -72,13 +72,9 @@ class MultiPursuerGameConfig:
             raise ValueError(f"game=multi_pursuer takes method=classical or one of {able}, got {method.name}")
         game = self.protocol_game(None, None)
         check_mirror(method, self.name, hasattr(game, "mirrored"))
-        counts = getattr(method, "n_mfs", None)
-        if isinstance(counts, list):  # one count per input, in the order of the inputs
-            space = game.observation_space("pursuer_0")
-            names = list(method.inputs) if method.inputs is not None else list(space.names)
-            if len(counts) != len(names):
-                raise ValueError(f"method.n_mfs has one count per input: {len(names)} for {names} "
-                                 f"(game.frame={self.frame}), got {counts}")
+        # one count per input, in the order of the inputs (every pursuer sees the same ones)
+        check_set_counts(method, self.name, {"pursuer_0": game.observation_space("pursuer_0").names},
+                         f"game.frame={self.frame}")
 
     def evaluation_keys(self, device: Any = "cpu") -> torch.Tensor:
         """The keys of the evaluation starts (one start for ``start=matlab``)."""

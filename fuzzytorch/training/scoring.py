@@ -22,6 +22,7 @@ from torch import Tensor
 
 from fuzzytorch import rng
 from fuzzytorch.games import classical_policies
+from fuzzytorch.games.evaluation import to_seconds
 from fuzzytorch.training.greedy import GreedyGames
 
 Policy = Callable[[Tensor], Tensor]
@@ -82,9 +83,7 @@ class CaptureScoring:
         players = {**self.classical, **role_policies}
         starts = self.rules.initial_state(torch.tensor(positions, dtype=self.dtype, device=self.device))
         played = self.games.play(self.game, starts, players, self.rules.max_steps)
-        steps = torch.where(played.terminated, played.length, torch.full_like(played.length, -1)).tolist()
-        T = self.rules.time_step
-        return [[None if n < 0 else round(n * T, 10) for n in row] for row in steps]
+        return to_seconds(played.capture_step.tolist(), self.rules.time_step)
 
     def score(self, role: str, policy: Policy) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Scores ``(L,)`` (lower is better) and ``{"<role>_times": (L, S)}`` (NaN: no capture)."""
