@@ -135,7 +135,7 @@ class Trainer:
 
         self.learning_time = 0.0
         self.eval_time = 0.0
-        self.compile_time = 0.0
+        self._compile_before = 0.0  # compile seconds of a resumed run's earlier processes
         self.logged_upto = 0
         self.stop_requested = False  # pause every learner at its next episode end
         self.abort_requested = False  # stop after the current chunk of ticks (TrainingInterrupted)
@@ -207,6 +207,15 @@ class Trainer:
         return self.game.start_positions(self.keys, episode)
 
     @property
+    def compile_time(self) -> float:
+        """Seconds compiling (the chunk, the greedy games), this process's and a resumed run's earlier ones."""
+        return self._compile_before + self.engine.compile_seconds + self.greedy.compile_seconds
+
+    @compile_time.setter
+    def compile_time(self, seconds: float) -> None:  # (a checkpoint's)
+        self._compile_before = seconds - self.engine.compile_seconds - self.greedy.compile_seconds
+
+    @property
     def finished(self) -> Tensor:
         return self.episode > self.E
 
@@ -248,10 +257,8 @@ class Trainer:
         """One iteration of :meth:`train`: a chunk of the engine (or ``ticks`` eager ticks), then the episodes
         that ended and the learners that diverged are handled (records, evaluations, restarts).
 
-        Returns bool ``(L,)`` masks: episodes that ended, ended by capture, learners that diverged.
-        """
+        Returns bool ``(L,)`` masks: episodes that ended, ended by capture, learners that diverged."""
         start, eval_before, compile_before = time.perf_counter(), self.eval_time, self.compile_time
-        engine_before = self.engine.compile_seconds
         if ticks is None:
             result = self.engine.run(self.tick_state(), self.running)  # updates the tensors in place
             ended, captured, bad = result.ended, result.captured, result.bad
@@ -261,7 +268,6 @@ class Trainer:
             self._freeze(bad)
         if bool(ended.any()):
             self._end_episodes(ended & ~bad, captured)
-        self.compile_time += self.engine.compile_seconds - engine_before  # (the greedy games' compiles: added there)
         self.learning_time += (time.perf_counter() - start - (self.eval_time - eval_before)
                                - (self.compile_time - compile_before))
         return ended, captured, bad
@@ -442,9 +448,7 @@ class Trainer:
                 masked_copy_(self.best_actor[role][name], value, better_t)
             record[role] = np.where(mask, scores, np.nan)
         self.eval_history.append(record)
-        compiled = self.greedy.compile_seconds - compile_before
-        self.compile_time += compiled
-        self.eval_time += time.perf_counter() - start - compiled
+        self.eval_time += time.perf_counter() - start - (self.greedy.compile_seconds - compile_before)
         for cb in self.callbacks:
             getattr(cb, "on_evaluation", lambda *a: None)(self, record)
 
@@ -457,10 +461,7 @@ class Trainer:
     def evaluate(self, role_policies: dict, positions: list[list[float]]) -> list[list[float | None]]:
         """The two-car game: capture times ``[L][S]`` with the given learned policies (others classical) from
         ``positions``."""
-        before = self.greedy.compile_seconds
-        times = self.scoring.evaluate(role_policies, positions)
-        self.compile_time += self.greedy.compile_seconds - before
-        return times
+        return self.scoring.evaluate(role_policies, positions)
 
     def _episodes_completed(self) -> None:
         done = self.completed_episodes()

@@ -105,9 +105,7 @@ class MultiPursuerGameConfig:
                 snapshot = None if controller == "final" else trainer.best_actor[role]
                 players[role] = GreedyPolicy.of(trainer.agents[role], snapshot)
             start = game.reset(keys, torch.zeros_like(keys))
-            before = trainer.greedy.compile_seconds  # its compile is the run's compile time, not its learning
             played = trainer.greedy.play(game, start, players, game.max_steps)  # (compiled with the engine)
-            trainer.compile_time += trainer.greedy.compile_seconds - before
             times = plays(game, played, trainer.L, keys.shape[0]).capture_time.cpu().numpy()
             rate[key] = [None if frozen[k] else capture_rate(times[k]) for k in range(trainer.L)]
             median[key] = [None if frozen[k] else median_time(times[k]) for k in range(trainer.L)]
