@@ -21,7 +21,8 @@ Sections (``--only``):
   wall time against the numpy yardstick's one-learner 1000-episode run (``--comparison-episodes`` for fewer).
 - ``classic``: Gymnasium's classic control in torch: a random policy's env-steps/s at 4096 envs (eager and
   compiled), where an eager Pendulum tick goes at 1024 learners (3, 5, 7 sets per input), and training on
-  ``game=pendulum`` (its default method) against ``qlfis_robust`` on the two-car game at 1024 learners.
+  ``game=pendulum`` (its default method, and on the angle input θ at 9 and 15 rules) against ``qlfis_robust`` on
+  the two-car game at 1024 learners.
 - ``scaling``: µs per learner-step against learners, rules (3, 5, 7 sets per input) and episode length; the plot
   is saved as ``benchmarks/scaling.png``.
 
@@ -377,6 +378,16 @@ def section_classic(args: argparse.Namespace, cache: dict) -> None:
         game_rate = training_rate(pendulum, learners, args.seconds, threads=1, overrides=("game=pendulum",))
         print(fmt_rate(game_rate, yardstick), " (game=pendulum, its default method)", flush=True)
         print(f"  pendulum / two-car: {game_rate.steps_per_s / two_cars.steps_per_s:.2f}x learner-steps/s", flush=True)
+        for label, overrides in ANGLE_FRAMES:  # Pendulum's angle input (theta, theta_dot): fewer rules
+            rate = training_rate(pendulum, learners, args.seconds, threads=1, overrides=("game=pendulum", *overrides))
+            print(fmt_rate(rate, yardstick), f" (game=pendulum, {label}: {' '.join(overrides)})", flush=True)
+            print(f"  pendulum ({label}) / two-car: {rate.steps_per_s / two_cars.steps_per_s:.2f}x learner-steps/s",
+                  flush=True)
+
+
+# game=pendulum on the angle input theta = atan2(sin, cos) and theta_dot, beside its default: 9 and 15 rules
+ANGLE_FRAMES = (("theta, 3 x 3 = 9 rules", ("method.inputs=[theta,theta_dot]", "method.n_mfs=3")),
+                ("theta, 5 x 3 = 15 rules", ("method.inputs=[theta,theta_dot]", "method.n_mfs=[5,3]")))
 
 
 def profile_tick(game: str, learners: int, n_mfs: int, ticks: int = 20) -> None:

@@ -137,7 +137,8 @@ def state_sets(cfg: FuzzyActorCriticConfig, distance_range: float | None = None)
 def uniform_mfs(cfg: FuzzyActorCriticConfig, where: str) -> int:
     """``cfg.n_mfs`` where every input needs one count (``where`` names them); a list is refused."""
     if not isinstance(cfg.n_mfs, int):
-        raise ValueError(f"method.n_mfs={list(cfg.n_mfs)}: one count per input is FACL's and RGFACL's, on a game's "
+        raise ValueError(f"method.n_mfs={list(cfg.n_mfs)}: one count per input is FACL's and RGFACL's (and QLFIS's "
+                         f"with critic_inputs=state), on a game's "
                          f"observation inputs; {where} take one integer")
     return cfg.n_mfs
 

@@ -3,7 +3,9 @@ observation space (:class:`~fuzzytorch.games.protocol.Box`: names and ranges) an
 
 Every input gets ``n_mfs`` Gaussian sets evenly spread over its range, each as wide as ``overlap`` × the spacing
 (:func:`even_sets`); the range is the space's typical range (its bounds where no typical range is given), or the
-method's own for that observation name (``ranges``)::
+method's own for that observation name (``ranges``).  Besides the observations, a game may offer *angle
+inputs*: an angle the agent sees as ``atan2(sin, cos)`` of two observations (Pendulum's ``theta`` from
+``sin_theta`` and ``cos_theta``), over ``[-π, π]``, mirrored where its sine is::
 
     >>> from fuzzytorch.games.protocol import Box
     >>> space = Box(("x", "v"), (-1.2, -0.07), (0.6, 0.07))
@@ -14,6 +16,7 @@ method's own for that observation name (``ranges``)::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -39,6 +42,8 @@ class FuzzyInputs:
             input with fewer sets repeats its last one, unused).
         mirrored: per input, whether the game's mirror symmetry flips its sign (None: the game has none).
         counts: the sets of each input (default: ``n_mfs`` on every input).
+        angles: per input, None (the observation at ``index``) or the positions ``(sin, cos)`` of two observations
+            whose angle ``atan2(sin, cos)`` the input is (None for all: observations only).
     """
 
     names: tuple[str, ...]
@@ -47,6 +52,7 @@ class FuzzyInputs:
     sigmas: Tensor
     mirrored: tuple[bool, ...] | None = None
     counts: tuple[int, ...] | None = None
+    angles: tuple[tuple[int, int] | None, ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -60,6 +66,8 @@ class FuzzyInputs:
                              f"{len(self.index)} and {tuple(self.centers.shape)} / {tuple(self.sigmas.shape)}")
         if self.mirrored is not None and len(self.mirrored) != n:
             raise ValueError(f"FuzzyInputs.mirrored needs one flag per name ({n}), got {len(self.mirrored)}")
+        if self.angles is not None and len(self.angles) != n:
+            raise ValueError(f"FuzzyInputs.angles needs one entry per name ({n}), got {len(self.angles)}")
 
     @property
     def n_mfs(self) -> int | tuple[int, ...]:
@@ -67,7 +75,11 @@ class FuzzyInputs:
         return self.counts[0] if len(set(self.counts)) == 1 else self.counts
 
     def __call__(self, obs: Tensor) -> Tensor:
-        """The agent's inputs ``(…, len(names))`` of observations ``(…, n_obs)`` (a slice where they are adjacent)."""
+        """The agent's inputs ``(…, len(names))`` of observations ``(…, n_obs)`` (a slice where they are adjacent
+        observations; an angle input is ``atan2(obs[sin], obs[cos])``)."""
+        if self.angles is not None and any(a is not None for a in self.angles):
+            return torch.stack([obs[..., i] if a is None else torch.atan2(obs[..., a[0]], obs[..., a[1]])
+                                for i, a in zip(self.index, self.angles, strict=True)], dim=-1)
         first = self.index[0]
         if self.index == tuple(range(first, first + len(self.index))):
             return obs[..., first:first + len(self.index)]
@@ -87,23 +99,31 @@ def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int | Sequenc
         ranges: ``{name: (low, high)}`` spans that replace the space's ranges for those observations.
         mirrored: per observation of the space, whether the game's mirror symmetry flips it.
 
+    An angle of the space (``space.angles``, e.g. Pendulum's ``theta``) may be named among ``names``: that input is
+    ``atan2(sin, cos)`` of its two observations, over ``[-π, π]`` (or ``ranges``), mirrored where its sine is.
+
     Raises:
         ValueError: an unknown observation name, a range that is not ``low < high``, or ``n_mfs`` counts that are
             not one per name.
     """
+    angles = {name: (sin, cos) for name, sin, cos in getattr(space, "angles", ())}
+    known = (*space.names, *angles)
     names = tuple(space.names if names is None else names)
     spans = dict(zip(space.names, space.ranges(), strict=True)) if names else {}
+    spans.update({name: (-math.pi, math.pi) for name in angles})
     for name, span in (ranges or {}).items():
-        if name not in space.names:
-            raise ValueError(f"method.ranges names observations of {list(space.names)}, got {name!r}")
+        if name not in known:
+            raise ValueError(f"method.ranges names inputs of {list(known)}, got {name!r}")
         low, high = (float(v) for v in span)
         if not low < high:
             raise ValueError(f"method.ranges.{name} must be [low, high] with low < high, got {list(span)}")
         spans[name] = (low, high)
-    unknown = [name for name in names if name not in space.names]
+    unknown = [name for name in names if name not in known]
     if unknown or not names:
-        raise ValueError(f"the inputs must be observations of {list(space.names)}, got {list(names)}")
-    index = tuple(space.names.index(name) for name in names)
+        raise ValueError(f"the inputs must be observations of {list(known)}, got {list(names)}")
+    position = {name: i for i, name in enumerate(space.names)}
+    # an angle input's position is its sine's (the mirror's flag is the sine's)
+    index = tuple(position[angles[name][0]] if name in angles else position[name] for name in names)
     counts = (n_mfs,) * len(names) if isinstance(n_mfs, int) else tuple(int(m) for m in n_mfs)
     if len(counts) != len(names):
         raise ValueError(f"method.n_mfs has one count per input: {len(names)} for the inputs {list(names)}, got "
@@ -112,7 +132,9 @@ def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int | Sequenc
     size = max(counts)
     centers, sigmas = (torch.stack([_pad(t[k], size) for t in sets]) for k in (0, 1))
     flags = None if mirrored is None else tuple(bool(mirrored[i]) for i in index)
-    return FuzzyInputs(names, index, centers, sigmas, flags, counts)
+    pairs = tuple((position[angles[n][0]], position[angles[n][1]]) if n in angles else None for n in names)
+    return FuzzyInputs(names, index, centers, sigmas, flags, counts,
+                       pairs if any(p is not None for p in pairs) else None)
 
 
 def _pad(values: Tensor, size: int) -> Tensor:

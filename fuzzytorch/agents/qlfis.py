@@ -71,7 +71,8 @@ class QLFISOptions(FuzzyActorCriticConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        uniform_mfs(self, "QLFIS's and Dai's critics (the inputs and the action)")
+        if getattr(self, "critic_inputs", "state_action") != "state":  # a state critic shares the actor's sets
+            uniform_mfs(self, "QLFIS's and Dai's critics on (the inputs, the action)")
         p = "method"
         check_range(p, "lam", self.lam, 0, 1)
         check_choice(p, "actor_signal", self.actor_signal, ("td_error", "advantage", "reward", "value_td_error"))
@@ -112,13 +113,16 @@ class QLFISConfig(QLFISOptions):
         check_range("method", "action_mf_overlap", self.action_mf_overlap, 0, None, low_open=True)
 
 
-def mirror_symmetric(params: State, odd: bool = True, mirrored: tuple[bool, ...] | None = None) -> State:
+def mirror_symmetric(params: State, odd: bool = True, mirrored: tuple[bool, ...] | None = None,
+                     counts: tuple[int, ...] | None = None) -> State:
     """The nearest mirror-symmetric grid TSK: odd, ``f(−x) = −f(x)`` (a controller), or even, ``f(−x) = f(x)``
     (a value), in the inputs flagged by ``mirrored`` (default: all; an input such as the distance ``D`` is not
     mirrored).  Each mirrored input's sets are mirrored about 0 (centres ``m_i = −m_{M−1−i}``, equal widths) and
     each rule's consequent is minus (odd) or equal to (even) its mirror rule's, the rule with the sets of the
     mirrored inputs reversed (sets ordered from negative to positive).  The game is mirror-symmetric, so
-    (δ, δ̇) → (−δ, −δ̇) maps the best steering u to −u and leaves the value unchanged."""
+    (δ, δ̇) → (−δ, −δ̇) maps the best steering u to −u and leaves the value unchanged.  ``counts``: the sets of
+    each input where they differ (a grid of ``prod(counts)`` rules; an input with fewer sets than the largest
+    count has its last set repeated in the unused places, which stay so)."""
     out = dict(params)
     k = params["consequents"]
     c, s = params["antecedent.centers"], params["antecedent.sigmas"]
@@ -126,11 +130,21 @@ def mirror_symmetric(params: State, odd: bool = True, mirrored: tuple[bool, ...]
     mirrored = (True,) * n if mirrored is None else tuple(mirrored)
     if len(mirrored) != n:
         raise ValueError(f"mirrored must flag each of the {n} inputs, got {len(mirrored)} flags")
+    counts = (m,) * n if counts is None else tuple(counts)
     lead = k.dim() - 2  # (L, R, O): rules at dim lead
-    grid = k.reshape(*k.shape[:lead], *([m] * n), k.shape[-1])
+    grid = k.reshape(*k.shape[:lead], *counts, k.shape[-1])
     flipped = grid.flip([lead + i for i, f in enumerate(mirrored) if f]).reshape(k.shape)
     out["consequents"] = (k - flipped) / 2 if odd else (k + flipped) / 2
-    centers, sigmas = (c - c.flip(-1)) / 2, (s.abs() + s.abs().flip(-1)) / 2
+    if all(count == m for count in counts):
+        centers, sigmas = (c - c.flip(-1)) / 2, (s.abs() + s.abs().flip(-1)) / 2
+    else:  # each input's own sets mirrored, the unused places repeating its last set
+        def mirror(t: Tensor, i: int, sign: float) -> Tensor:
+            used = t[..., i, :counts[i]]
+            row = (used + sign * used.flip(-1)) / 2
+            return torch.cat([row, row[..., -1:].expand(*row.shape[:-1], m - counts[i])], dim=-1)
+
+        centers = torch.stack([mirror(c, i, -1.0) for i in range(n)], dim=-2)
+        sigmas = torch.stack([mirror(s.abs(), i, 1.0) for i in range(n)], dim=-2)
     if not all(mirrored):  # keep the unmirrored inputs' sets (n is at most a handful: no tensor of flags)
         centers = torch.stack([centers[..., i, :] if f else c[..., i, :] for i, f in enumerate(mirrored)], dim=-2)
         sigmas = torch.stack([sigmas[..., i, :] if f else s[..., i, :] for i, f in enumerate(mirrored)], dim=-2)
@@ -159,6 +173,7 @@ class QLFISAgent(FuzzyActorCritic):
         mirrored = self.inputs.mirrored or (False,) * len(self.inputs.names)
         self.actor_mirror = mirrored
         self.critic_mirror = mirrored + (True,) * (self.critic.in_features - len(mirrored))
+        self.critic_counts = self.inputs.counts + (cfg.n_mfs,) * (self.critic.in_features - len(mirrored))
         self.critic_trace = Traces((k, p) for k, p in self.critic.named_parameters() if k in self.critic_trained)
         self.register_buffer("episode_clipped", torch.zeros_like(self.actor_lr))  # ticks whose u_c was clipped
 
@@ -177,7 +192,8 @@ class QLFISAgent(FuzzyActorCritic):
             centers.append(c_u)
             sigmas.append(s_u)
             names.append("u")
-        return TSK(len(names), 1, cfg.n_mfs, learners=self.learners, centers=torch.stack(centers),
+        n_mfs = cfg.n_mfs if cfg.critic_inputs == "state_action" else inputs.n_mfs  # a state critic: the actor's
+        return TSK(len(names), 1, n_mfs, learners=self.learners, centers=torch.stack(centers),
                    sigmas=torch.stack(sigmas), input_names=names, output_names=["Q"], dtype=dtype, device=device)
 
     # ------------------------------------------------------------------ the approximators
@@ -246,9 +262,9 @@ class QLFISAgent(FuzzyActorCritic):
         if cfg.bound_consequents:
             actor["consequents"] = actor["consequents"].clamp(-self.max_steer, self.max_steer)
         if cfg.symmetry != "none":
-            actor = mirror_symmetric(actor, odd=True, mirrored=self.actor_mirror)
+            actor = mirror_symmetric(actor, odd=True, mirrored=self.actor_mirror, counts=self.inputs.counts)
         if cfg.symmetry == "actor_critic":
-            critic = mirror_symmetric(critic, odd=False, mirrored=self.critic_mirror)
+            critic = mirror_symmetric(critic, odd=False, mirrored=self.critic_mirror, counts=self.critic_counts)
         clipped = state["episode_clipped"] + (t.active & (t.action != t.applied)).to(td_error.dtype)
         new = {**state, **prefixed(critic, "critic"), **prefixed(traces, "critic_trace"), **prefixed(actor, "actor"),
                "episode_clipped": clipped}

@@ -30,13 +30,17 @@ class Box:
     """A continuous space: one named coordinate per entry, with its bounds (``±inf`` where unbounded).
 
     ``low``/``high`` of an observation are the range a fuzzy agent spreads its sets over by default; give a
-    finite ``typical`` range where the bounds are infinite (e.g. a velocity).
+    finite ``typical`` range where the bounds are infinite (e.g. a velocity).  ``angles`` names angles a fuzzy
+    agent may see in place of their sine and cosine, ``(name, sine's name, cosine's name)`` each, as
+    ``atan2(sin, cos)`` (:func:`~fuzzytorch.agents.inputs.fuzzy_inputs`; Pendulum's ``theta``): not coordinates of
+    the space, which stays the game's observation.
     """
 
     names: tuple[str, ...]
     low: tuple[float, ...]
     high: tuple[float, ...]
     typical: tuple[tuple[float, float], ...] | None = None
+    angles: tuple[tuple[str, str, str], ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -46,6 +50,10 @@ class Box:
             raise ValueError(f"Box needs low < high for every coordinate, got low={self.low}, high={self.high}")
         if self.typical is not None and len(self.typical) != n:
             raise ValueError(f"Box.typical needs one (low, high) per name ({n}), got {len(self.typical)}")
+        for angle in self.angles:
+            if len(angle) != 3 or angle[0] in self.names or any(a not in self.names for a in angle[1:]):
+                raise ValueError(f"Box.angles needs (name, sine's name, cosine's name) with a new name and two of "
+                                 f"{list(self.names)}, got {angle}")
 
     @property
     def shape(self) -> tuple[int]:

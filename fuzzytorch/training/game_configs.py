@@ -107,6 +107,15 @@ class _ReturnGame:
         check_set_counts(method, self.name, {role: tuple(game.agent_inputs(role) if hasattr(game, "agent_inputs")
                                                          else game.observation_space(role).names)
                                              for role in game.roles})
+        named = list(getattr(method, "inputs", None) or []) + list(getattr(method, "ranges", None) or {})
+        if named:  # names the space lacks: refused here, not when the agent is built
+            for role in game.roles:
+                space = game.observation_space(role)
+                known = [*space.names, *(angle[0] for angle in getattr(space, "angles", ()))]
+                unknown = [name for name in named if name not in known]
+                if unknown:
+                    raise ValueError(f"method.inputs and method.ranges name inputs of {known} ({role} of "
+                                     f"game={self.name}), got {unknown}")
 
     def action_space_probe(self) -> Any:
         game = self.protocol_game(None, None)
