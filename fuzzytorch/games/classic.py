@@ -186,7 +186,7 @@ class Pendulum(_ClassicControl):
 
     def observation_space(self, role: str = ROLE) -> Box:
         self._check_role(role)
-        return Box(("cos_theta", "sin_theta", "theta_dot"), (-1.0, -1.0, -self.max_speed),
+        return Box(("cos_theta", "sin_theta", "theta_dot"), (-1.0, -1.0, -self.max_speed),  # an agent may see theta
                    (1.0, 1.0, self.max_speed), angles=(("theta", "sin_theta", "cos_theta"),))
 
     def action_space(self, role: str = ROLE) -> Box:
