@@ -61,6 +61,7 @@ def test_bad_settings_of_the_other_games_fail_at_composition(overrides, message)
 
 
 @pytest.mark.parametrize("game", [["game=pendulum"], ["game=pendulum", "method=rgfacl"],
+                                  ["game=pendulum", "method.inputs=[theta,theta_dot]"],  # the angle, in Gymnasium too
                                   ["game=gymnasium", "game.id=Pendulum-v1"]])
 def test_a_run_writes_gymnasiums_returns_of_the_final_and_best_controllers(tmp_path, game):
     results = run(compose([*game, *SHORT]), tmp_path)
