@@ -40,13 +40,14 @@ import stat
 import sys
 import tempfile
 import time
-import warnings
 from collections import Counter
 from collections.abc import Callable, Hashable, Sequence
 from pathlib import Path
 
 import torch
 from torch import Tensor
+
+from fuzzytorch.training import aot_build
 
 log = logging.getLogger("fuzzytorch")
 
@@ -60,17 +61,6 @@ COUNTS: Counter[str] = Counter()  # packages "built" and "loaded" by this proces
 
 
 Output = Tensor | tuple[Tensor, ...]
-
-
-class _Chunk(torch.nn.Module):
-    """``function`` as the module ``torch.export`` wants."""
-
-    def __init__(self, function: Callable[..., Output]) -> None:
-        super().__init__()
-        self.function = function
-
-    def forward(self, *args: Tensor) -> Output:
-        return self.function(*args)
 
 
 # ---------------------------------------------------------------------------------------------- where
@@ -272,7 +262,7 @@ def compiled_chunk(function: Callable[..., Output], args: Sequence[Tensor], key:
             return loaded
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as build:
         package = Path(build) / "chunk.pt2"
-        _build(function, args, package, options)
+        _build(function, args, package, options, directory)
         COUNTS["built"] += 1
         loaded = _open(package, len(args))  # this process's own build, whatever another one writes meanwhile
         if directory is not None:
@@ -307,37 +297,21 @@ def _keep(directory: Path, key: str, package: Path, inputs: int) -> None:
     _prune(directory)
 
 
-def _build(function: Callable[..., Output], args: Sequence[Tensor], package: Path, options: dict) -> None:
+def _build(function: Callable[..., Output], args: Sequence[Tensor], package: Path, options: dict,
+           directory: Path | None) -> None:
     from torch._dynamo.utils import counters
+
+    probes = None  # inductor's ISA probe's programs: beside the packages, as private, for the next process
+    if directory is not None:
+        with contextlib.suppress(OSError):
+            _make_private(directory / "isa")
+            probes = directory / "isa"
 
     graphs = counters["stats"]["unique_graphs"]
     try:
-        _export_and_compile(function, args, package, options)
+        aot_build.export_and_compile(function, args, package, options, probes)
     finally:  # (the export traces ``while_loop`` through dynamo: graphs that are no compile of their own)
         COUNTS["export graphs"] += counters["stats"]["unique_graphs"] - graphs
-
-
-def _export_and_compile(function: Callable[..., Output], args: Sequence[Tensor], package: Path,
-                        options: dict) -> None:
-    import torch._inductor
-
-    start = time.perf_counter()
-    # export and compile on copies: the chunk writes into its inputs, and this is not yet a call of it
-    example = tuple(x.clone() for x in args)
-    from torch._inductor.runtime.cache_dir_utils import temporary_cache_dir
-
-    # inductor's own code cache (by default a shared /tmp/torchinductor_<user>, reused by content hash, created
-    # without an owner check) is a fresh private directory inside the build's: nothing planted there enters a package
-    with tempfile.TemporaryDirectory(dir=package.parent, prefix="inductor-") as private, \
-            temporary_cache_dir(private), torch.random.fork_rng(devices=[]), warnings.catch_warnings():
-        # (a compile leaves torch's generator be)
-        warnings.filterwarnings("ignore", category=FutureWarning, message=".*LeafSpec")  # torch's own pickling
-        program = torch.export.export(_Chunk(function), example, strict=False)
-        exported = time.perf_counter()
-        torch._inductor.aoti_compile_and_package(program, package_path=str(package),
-                                                 inductor_configs=dict(options))
-    log.info("compile cache: exported in %.1f s, compiled by AOTInductor in %.1f s", exported - start,
-             time.perf_counter() - exported)
 
 
 def _load(directory: Path, key: str, inputs: int) -> Callable[..., Output] | None:
