@@ -11,6 +11,14 @@ with nothing about the commands or the code changed (the same compiler lines, th
 * the ISA probe runs in a thread while the main thread exports (:func:`_probe_while`); its programs are kept in
   a private directory beside the packages (``<cache>/isa``), so a later process of the same machine skips them;
 * the wrapper's compile runs in a thread while the kernels' compiles (:func:`_wrapper_beside_kernels`).
+
+And no precompiled headers (:data:`BUILD_OPTIONS`): AOTInductor keeps them in ``/tmp/torchinductor_<user>``,
+whatever inductor's cache directory (torch 2.13's ``default_cache_dir``), a directory shared by every process of the
+user and created without an owner check, so a header planted there would enter the package; a machine's first
+build paid 5-15 s for each of the two headers (the wrapper's and the kernels'), and they saved nothing measurable on
+the wrapper's compile (its time is the optimiser's, not the parsing's: 6.1 s without, 6.6 s with, user seconds)
+and about 1.5 s on the kernels', which now runs beside the longer wrapper's.  The same code (no option of the
+generated code changes; the checkpoints of a run equal the ones built with them tensor for tensor).
 """
 
 from __future__ import annotations
@@ -30,6 +38,9 @@ from torch import Tensor
 log = logging.getLogger("fuzzytorch")
 
 Output = Tensor | tuple[Tensor, ...]
+
+# inductor options of every build besides the caller's (the key names them through this module's source)
+BUILD_OPTIONS = {"aot_inductor.precompile_headers": False}
 
 
 class _Chunk(torch.nn.Module):
@@ -64,7 +75,7 @@ def export_and_compile(function: Callable[..., Output], args: Sequence[Tensor], 
         exported = time.perf_counter()
         with temporary_cache_dir(private), _wrapper_beside_kernels():
             torch._inductor.aoti_compile_and_package(program, package_path=str(package),
-                                                     inductor_configs=dict(options))
+                                                     inductor_configs={**options, **BUILD_OPTIONS})
     log.info("compile cache: exported in %.1f s, compiled by AOTInductor in %.1f s", exported - start,
              time.perf_counter() - exported)
 
