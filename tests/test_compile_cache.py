@@ -7,12 +7,14 @@ import json
 import logging
 import os
 import stat
+import threading
+import time
 
 import pytest
 import torch
 from conftest import read_results, run_train_py
 
-from fuzzytorch.training import compile_cache
+from fuzzytorch.training import aot_build, compile_cache
 
 
 @pytest.fixture
@@ -178,3 +180,87 @@ def test_a_warm_start_is_the_fresh_compile_bit_for_bit(tmp_path, monkeypatch):
 
     same(a, b, "")
     assert compared > 20
+
+
+def test_the_key_names_the_options_every_build_adds(monkeypatch):
+    x = torch.zeros(3, 16, dtype=torch.float64)
+    key = compile_cache.cache_key("cfg", [x], [], {"a": 1})
+    monkeypatch.setitem(aot_build.BUILD_OPTIONS, "aot_inductor.precompile_headers", True)
+    assert compile_cache.cache_key("cfg", [x], [], {"a": 1}) != key
+
+
+class _Builder:
+    """A stand-in for inductor's ``CppBuilder``: the name and kind the overlap reads."""
+
+    def __init__(self, name, compile_only=True):
+        self._name, self._compile_only = name, compile_only
+
+
+def test_the_wrapper_compiles_beside_the_kernels_and_the_link_waits_for_both(monkeypatch):
+    from torch._inductor import cpp_builder
+
+    events, wrapper_running = [], threading.Event()
+
+    def build(self):
+        events.append(("start", self._name))
+        if self._name.endswith(".wrapper"):
+            wrapper_running.set()
+            time.sleep(0.3)
+        else:
+            assert self._name != "x.kernel" or wrapper_running.wait(5)
+        events.append(("end", self._name))
+
+    monkeypatch.setattr(cpp_builder.CppBuilder, "build", build)
+    with aot_build._wrapper_beside_kernels():
+        cpp_builder.CppBuilder.build(_Builder("x.wrapper"))
+        cpp_builder.CppBuilder.build(_Builder("x.kernel"))
+        cpp_builder.CppBuilder.build(_Builder("x", compile_only=False))  # the link
+    assert cpp_builder.CppBuilder.build is build  # restored
+    order = [f"{what} {name}" for what, name in events]
+    # the kernels started while the wrapper compiled; the link after both ended
+    assert order.index("start x.kernel") < order.index("end x.wrapper")
+    assert order.index("start x") > max(order.index("end x.wrapper"), order.index("end x.kernel"))
+
+
+def test_a_failed_wrapper_compile_is_raised_where_the_kernels_are_joined(monkeypatch):
+    from torch._inductor import cpp_builder
+
+    built = []
+
+    def build(self):
+        if self._name.endswith(".wrapper"):
+            raise RuntimeError("wrapper does not compile")
+        built.append(self._name)
+
+    monkeypatch.setattr(cpp_builder.CppBuilder, "build", build)
+    with pytest.raises(RuntimeError, match="wrapper does not compile"), aot_build._wrapper_beside_kernels():
+        cpp_builder.CppBuilder.build(_Builder("x.wrapper"))
+        cpp_builder.CppBuilder.build(_Builder("x.kernel"))
+        cpp_builder.CppBuilder.build(_Builder("x", compile_only=False))
+    assert built == ["x.kernel"]  # never linked
+    assert cpp_builder.CppBuilder.build is build
+
+
+def test_the_isa_probe_runs_in_its_directory_beside_the_body(tmp_path, monkeypatch):
+    import functools
+
+    from torch._inductor import cpu_vec_isa
+
+    seen, body_running = {}, threading.Event()
+
+    @functools.cache
+    def probe():
+        assert body_running.wait(5)  # the body runs meanwhile
+        seen["directory"] = os.environ["TORCHINDUCTOR_CACHE_DIR"]
+        seen["thread"] = threading.current_thread() is not threading.main_thread()
+        return []
+
+    monkeypatch.setattr(cpu_vec_isa, "valid_vec_isa_list", probe)
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path / "before"))
+    with aot_build._probe_while(tmp_path / "isa"):
+        body_running.set()
+    assert seen == {"directory": str(tmp_path / "isa"), "thread": True}  # done when the body is
+    assert os.environ["TORCHINDUCTOR_CACHE_DIR"] == str(tmp_path / "before")
+    with aot_build._probe_while(tmp_path / "again"):  # probed once a process
+        pass
+    assert probe.cache_info().misses == 1

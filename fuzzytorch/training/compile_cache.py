@@ -22,8 +22,9 @@ compiled again, with a warning.  At most :data:`MAX_PACKAGES` keys are kept (the
 configuration without seed, learner count and budget; the thread count; the game and agent classes), the dtype,
 shape and strides of every input, the source of every loaded fuzzytorch module and of the modules that define the
 tick's game and agents, torch's and Python's versions, the CPU (its ISA and flags), the C++ compiler and the
-inductor options.  The seed never enters the compiled code (the engine shares one chunk between seeds in a process
-already), so one package serves every seed, budget, pause and resume of a configuration and learner bucket.
+inductor options (the caller's and every build's own, :data:`~fuzzytorch.training.aot_build.BUILD_OPTIONS`).  The
+seed never enters the compiled code (the engine shares one chunk between seeds in a process already), so one
+package serves every seed, budget, pause and resume of a configuration and learner bucket.
 """
 
 from __future__ import annotations
@@ -221,8 +222,8 @@ def cache_key(share: Hashable, args: Sequence[Tensor], objects: Sequence[object]
     if sources is None:
         return None
     inputs = [(str(x.dtype), tuple(x.shape), tuple(x.stride()), str(x.device)) for x in args]
-    text = repr((share, inputs, sorted(options.items()), torch.get_num_threads(), _environment(),
-                 _inductor_config(), sources))
+    text = repr((share, inputs, sorted({**options, **aot_build.BUILD_OPTIONS}.items()), torch.get_num_threads(),
+                 _environment(), _inductor_config(), sources))
     return hashlib.sha256(text.encode()).hexdigest()[:40]
 
 
