@@ -21,9 +21,11 @@ compiled single run of seed ``seed + k`` (``tests/test_engine.py``; checked too 
 Pendulum, at 17 learners, 32 lanes, against their single runs, 16 lanes).  The eager engine plays the same
 trajectories to float rounding only: torch's eager kernels and inductor's code round differently.
 
-The chunk stops early once no learner is left active (a lone learner's call ends with its episode).  A learner
-whose episode ended, or whose TD error went non-finite, sits still until the chunk ends; the trainer then ends its
-episode as after a single tick.
+The chunk stops early once no learner is left active.  The trainer's tick is an
+:class:`~fuzzytorch.training.episode_ends.EndingTick`: a learner whose episode ends restarts inside the call, its
+episode recorded in the carry, unless the trainer must see it (an evaluation snapshot, the budget, a pause, a state
+that is not finite); a learner that stops so, or whose TD error went non-finite, sits still until the chunk ends and
+the trainer handles it in Python.
 
 **Compile once.**  Engines of one process with the same ``share`` key (the trainer's: the configuration without the
 seed, the learner count and the budget) and the same lanes call one compiled chunk: a batch and its single runs, a
@@ -237,11 +239,13 @@ class Engine:
     def _run_eager(self, s: TickState, running: Tensor) -> TickResult:
         ended = torch.zeros_like(running)
         captured, bad = ended.clone(), ended.clone()
+        tick = self.tick.prepare(s) if hasattr(self.tick, "prepare") else self.tick
+        step = getattr(tick, "eager", tick)  # (a tick with eager shortcuts: EndingTick's)
         for _ in range(self.chunk):
             active = running & ~ended & ~bad
             if not bool(active.any()):
                 break
-            result = self.tick(s, active)
+            result = step(s, active)
             s = result.state
             ended, captured, bad = ended | result.ended, captured | result.captured, bad | result.bad
         return TickResult(s, ended, captured, bad)
@@ -259,6 +263,8 @@ class Engine:
         carry.
         """
         packer, chunk, tick = self._packer, self.chunk, self._lanes_tick
+        if hasattr(tick, "prepare"):  # what the tick computes once a call, before the loop (EndingTick's starts)
+            tick = tick.prepare(tree_unflatten(list(leaves), packer.spec))
 
         def cond(k: Tensor, flags: Tensor, *carry: Tensor) -> Tensor:
             return (k < chunk) & (running & (flags[0] == 0) & (flags[2] == 0)).any()
