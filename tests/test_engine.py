@@ -507,3 +507,48 @@ def test_episode_starts_and_resets_between_chunks_do_not_depend_on_the_batch(ove
                         single.agents[role].state()[state_key][0].item(), (episode, role)
             for a, b in zip(tree_flatten(batch.state)[0], tree_flatten(single.state)[0], strict=True):
                 assert torch.equal(a[k], b[0]), episode
+
+
+# ---------------------------------------------------------------------------------------------- episode ends
+def test_learners_the_trainer_sees_at_every_end_play_what_ending_inside_the_engine_plays(compiled_batch):
+    """Watched learners (``log.learners``) stop at every episode end and restart at the next call; the others
+    restart inside the call, their ends recorded in the ring: both through the same compiled restart, bit for bit
+    (the same compiled chunk: logging is not part of it)."""
+    log = dataclasses.replace(compiled_batch.cfg.log, learners=[0, 1, 2, 3])
+    watched = Trainer(dataclasses.replace(compiled_batch.cfg, log=log))
+    graphs = compiles()
+    watched.train()
+    assert compiles() == graphs
+    assert_same_run(compiled_batch, watched)
+    assert watched.watched_controllers["pursuer"]  # (recorded at every end)
+
+
+def test_most_episode_ends_happen_inside_the_engine(monkeypatch):
+    """Eagerly, 400 ticks a call: a learner ends episode 1 inside the call (recorded in the ring, drained into the
+    tables after it) and stops at the end of episode 2, the evaluation snapshot (``eval.every=2``), for the trainer."""
+    from fuzzytorch.training import episode_ends
+
+    trainer = make_trainer(3, episodes=6, chunk=400)
+    drained = []
+    original = episode_ends.drain
+    monkeypatch.setattr(episode_ends, "drain", lambda t: (drained.append(int(t.count.sum())), original(t)))
+    ended, _, _ = trainer.step()
+    assert drained == [3] and ended.all() and int(trainer.count.sum()) == 0
+    assert (trainer.lengths[:, :2] > 0).all() and (trainer.lengths[:, 2:] == 0).all()
+    assert (trainer.episode == 3).all() and bool(trainer.restarting.all())  # restarted by the next call
+    assert [record["episode"] for record in trainer.eval_history] == [2]
+    trainer.train()
+    assert sum(drained) == 9 and (trainer.lengths[:, :6] > 0).all()  # episodes 1, 3, 5 inside the engine
+
+
+def test_a_full_ring_stops_a_learner_and_changes_nothing_it_plays(monkeypatch):
+    """With a ring of one row a learner stops at every other end inside a long call: the same trajectories, bit for
+    bit, as with the default ring (eagerly: the same code either way)."""
+    from fuzzytorch.training import episode_ends
+
+    reference = make_trainer(3, episodes=6, chunk=400)
+    reference.train()
+    monkeypatch.setattr(episode_ends, "RING", 1)
+    small = make_trainer(3, episodes=6, chunk=400)
+    small.train()
+    assert_same_run(reference, small)
