@@ -38,6 +38,7 @@ from fuzzytorch.games.protocol import Game, select
 from fuzzytorch.training.engine import on_lanes
 from fuzzytorch.training.tick import Tick, TickResult, TickState
 
+WIDTH = 16  # learners that restart in one tick at most (one vector block, engine.LANES; the others wait a tick)
 RING = 16  # episode ends a learner records inside one engine call before it stops for the trainer to drain them
 FIELDS = ("episode", "length", "captured", "return", "td")  # a ring row's first columns; the agents' statistics follow
 
@@ -97,53 +98,68 @@ class EndingTick:
         games = on_lanes(max(self.lanes, L), L, self.game.reset, keys, episodes)
         return replace(self, starts=(s.episode.clone(), games))
 
-    def restart(self, s: EndState, mask: Tensor) -> EndState:
-        """New games and new episodes ``s.episode`` for the learners in ``mask`` (bool ``(L,)``); the games are
-        :meth:`prepare`'s."""
+    def restart(self, s: EndState, mask: Tensor) -> tuple[EndState, Tensor]:
+        """New games and new episodes ``s.episode`` for the learners in ``mask`` (bool ``(L,)``), at most
+        :data:`WIDTH` of them (the first ones; the others stay pending); the games are :meth:`prepare`'s.
+
+        A learner whose agent state is not finite (the check at an episode end, before the next start) does not
+        restart: it is returned in the bool ``(L,)`` mask, its episode counter back at the episode that ended."""
         return self._restart(s, mask, *self.starts)
 
-    def _restart(self, s: EndState, mask: Tensor, first: Tensor, games: object) -> EndState:
-        t = s.tick
-        row = (s.episode - first).clamp(0, RING)
-        lanes = torch.arange(row.shape[0], device=row.device)
-        fresh = tree_map(lambda x: x[lanes, row], games)
-        game = select(mask, fresh, t.game)
-        agents, last_good = dict(t.agents), dict(s.last_good)
+    def _restart(self, s: EndState, mask: Tensor, first: Tensor, games: object) -> tuple[EndState, Tensor]:
+        # the WIDTH first learners of mask, gathered: one full vector block whatever the batch, with work
+        # proportional to the restarts, not to the learners; unused places repeat the first one (the same inputs
+        # give the same values, so its repeated writes agree)
+        idx = torch.nonzero_static(mask, size=WIDTH, fill_value=-1).view(-1)
+        idx = torch.where(idx < 0, idx[0].clamp(min=0), idx)
+        t, want = s.tick, mask[idx]
+        agents = {role: {k: v[idx] for k, v in t.agents[role].items()} for role in self.learning}
+        finite = torch.ones_like(want)
         for role in self.learning:
-            state = self.agents[role].begin_episode(t.agents[role], mask, s.episode)
-            agents[role] = state
-            last_good[role] = {k: _where(mask, state[k], v) for k, v in s.last_good[role].items()}
-        zero = torch.zeros_like(t.episode_return)
-        tick = TickState(game, agents, t.steps, torch.where(mask, zero, t.episode_return),
-                         torch.where(mask, zero, t.episode_td))
-        return s._replace(tick=tick, pending=s.pending & ~mask, last_good=last_good)
+            for nonfinite in self.agents[role].nonfinite(agents[role]).values():
+                finite = finite & ~nonfinite
+        go, episode = want & finite, s.episode[idx]
+        row = (episode - first[idx]).clamp(0, RING)
+        game = select(go, tree_map(lambda x: x[idx, row], games), tree_map(lambda x: x[idx], t.game))
+        zero = torch.zeros_like(t.episode_return[idx])
+        out_agents, last_good = dict(t.agents), dict(s.last_good)
+        for role in self.learning:
+            state = self.agents[role].begin_episode(agents[role], go, episode)
+            out_agents[role] = {k: v.index_put((idx,), state[k]) for k, v in t.agents[role].items()}
+            last_good[role] = {k: v.index_put((idx,), _where(go, state[k], v[idx])) for k, v in last_good[role].items()}
+        tick = TickState(tree_map(lambda x, new: x.index_put((idx,), new), t.game, game), out_agents, t.steps,
+                         t.episode_return.index_put((idx,), torch.where(go, zero, t.episode_return[idx])),
+                         t.episode_td.index_put((idx,), torch.where(go, zero, t.episode_td[idx])))
+        bad = torch.zeros_like(mask).index_put((idx,), want & ~finite)
+        started = torch.zeros_like(mask).index_put((idx,), go)
+        return s._replace(tick=tick, episode=s.episode - bad.to(s.episode.dtype), pending=s.pending & ~started & ~bad,
+                          last_good=last_good), bad
 
     def __call__(self, s: EndState, active: Tensor) -> TickResult:
         """The pending restarts of the ``active`` learners, one tick, and the episode ends (what the compiled engine
         loops: no branch on a tensor's value)."""
-        return self._ends(self.restart(s, s.pending & active), active)
+        s, bad = self.restart(s, s.pending & active)
+        return self._ends(s, active, bad)
 
     def eager(self, s: EndState, active: Tensor) -> TickResult:
         """The same for the eager engine, which skips the restart when no learner has one pending."""
         restart = s.pending & active
+        bad = torch.zeros_like(restart)
         if bool(restart.any()):
-            s = self.padded_restart(s, restart)
-        return self._ends(s, active)
+            s, bad = self.padded_restart(s, restart)
+        return self._ends(s, active, bad)
 
-    def padded_restart(self, s: EndState, mask: Tensor) -> EndState:
+    def padded_restart(self, s: EndState, mask: Tensor) -> tuple[EndState, Tensor]:
         """:meth:`restart` on :attr:`lanes` learner lanes (eager kernels, whatever the batch)."""
         L = mask.shape[0]
-        return on_lanes(max(self.lanes, L), L, self._restart, s, mask, *self.starts)
+        return on_lanes(max(self.lanes, L, WIDTH), L, self._restart, s, mask, *self.starts)
 
-    def _ends(self, s: EndState, active: Tensor) -> TickResult:
-        result = self.tick(s.tick, active)
+    def _ends(self, s: EndState, active: Tensor, bad: Tensor) -> TickResult:
+        # (a learner whose restart waits, or that failed its finite check, sits still)
+        result = self.tick(s.tick, active & ~s.pending & ~bad)
         t = result.state
         ended = result.ended & ~result.bad
-        finite = torch.ones_like(ended)
-        for role in self.learning:
-            for mask in self.agents[role].nonfinite(t.agents[role]).values():
-                finite = finite & ~mask
-        go_on = ended & finite & (s.episode < s.limit) & (s.count < RING)
+        go_on = ended & (s.episode < s.limit) & (s.count < RING)
         values = [s.episode, t.game.steps, result.captured, t.episode_return, t.episode_td]
         values += [self.agents[role].episode_statistics(t.agents[role])[name] for role, name in self.statistics]
         row = torch.stack([v.to(s.ring.dtype) for v in values], dim=1)
@@ -152,7 +168,7 @@ class EndingTick:
         ring = s.ring.index_put((lanes, slot), _where(go_on, row, s.ring[lanes, slot]))
         step = go_on.to(s.count.dtype)
         s = s._replace(tick=t, episode=s.episode + step, pending=s.pending | go_on, count=s.count + step, ring=ring)
-        return TickResult(s, result.ended & ~go_on, result.captured & ~go_on, result.bad)
+        return TickResult(s, result.ended & ~go_on, result.captured & ~go_on, result.bad | bad)
 
 
 def statistics(agents: Mapping[str, Agent], learning: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
@@ -180,6 +196,21 @@ def limits(trainer) -> Tensor:
     watched = [k for k in trainer.watched if k < trainer.L]
     limit[watched] = trainer.episode[watched]
     return limit
+
+
+def unchecked_starts(trainer) -> Tensor:
+    """The learners of ``trainer`` whose episode ended inside the last engine call too late for the call to check
+    their state at the restart, and whose state is not finite: their restart cancelled, their episode counter back
+    at the episode that ended (as a check inside the call leaves them), for the trainer to freeze."""
+    bad = torch.zeros_like(trainer.restarting)
+    if not bool(trainer.restarting.any()):
+        return bad
+    for role in trainer.learning:
+        for mask in trainer.agents[role].nonfinite().values():
+            bad |= trainer.restarting & mask
+    trainer.episode -= bad.to(trainer.episode.dtype)
+    trainer.restarting &= ~bad
+    return bad
 
 
 def drain(trainer) -> None:

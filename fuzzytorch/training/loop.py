@@ -278,6 +278,7 @@ class Trainer:
         else:
             ended, captured, bad = self._eager_ticks(ticks)
         episode_ends.drain(self)  # the episodes that ended inside the engine, into the tables
+        bad = bad | episode_ends.unchecked_starts(self)
         if bool(bad.any()):
             self._freeze(bad)
         if bool(ended.any()):
@@ -363,9 +364,12 @@ class Trainer:
 
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask`` now, eagerly on :attr:`lanes` (what the engine
-        does at a pending restart: :meth:`EndingTick.restart`)."""
+        does at a pending restart, :data:`~fuzzytorch.training.episode_ends.WIDTH` learners a tick)."""
         live = self.end_state()
-        write_into(live, self.ending_tick.prepare(live).padded_restart(live, mask))
+        tick, live = self.ending_tick.prepare(live), live._replace(pending=live.pending | mask)
+        while bool((live.pending & mask).any()):
+            live = tick.padded_restart(live, live.pending & mask)[0]
+        write_into(self.end_state(), live)
 
     def _begin_episodes(self, role: str, mask: Tensor) -> None:
         agent = self.agents[role]
