@@ -272,11 +272,9 @@ class Trainer:
 
         Returns bool ``(L,)`` masks: episodes that ended, ended by capture, learners that diverged."""
         start, eval_before, compile_before = time.perf_counter(), self.eval_time, self.compile_time
-        if ticks is None:
-            result = self.engine.run(self.end_state(), self.running)  # updates the tensors in place
-            ended, captured, bad = result.ended, result.captured, result.bad
-        else:
-            ended, captured, bad = self._eager_ticks(ticks)
+        engine = self.engine if ticks is None else Engine(self.ending_tick, self.L, ticks, compile=False)
+        result = engine.run(self.end_state(), self.running)  # updates the tensors in place
+        ended, captured, bad = result.ended, result.captured, result.bad
         episode_ends.drain(self)  # the episodes that ended inside the engine, into the tables
         bad = bad | episode_ends.unchecked_starts(self)
         if bool(bad.any()):
@@ -305,21 +303,6 @@ class Trainer:
         """One eager tick of every running learner, episode ends handled (``step(ticks=1)``; for tests and
         inspection)."""
         return self.step(ticks=1)
-
-    def _eager_ticks(self, ticks: int) -> tuple[Tensor, Tensor, Tensor]:
-        live = self.end_state()
-        tick = self.ending_tick.prepare(live)
-        ended = torch.zeros_like(self.running)
-        captured, bad = ended.clone(), ended.clone()
-        with torch.no_grad():
-            for _ in range(ticks):
-                active = self.running & ~ended & ~bad
-                if not bool(active.any()):
-                    break
-                result = tick.eager(live, active)
-                write_into(live, result.state)
-                ended, captured, bad = ended | result.ended, captured | result.captured, bad | result.bad
-        return ended, captured, bad
 
     def _end_episodes(self, ended: Tensor, captured: Tensor) -> None:
         """The episodes that ended where the engine stopped (an evaluation snapshot, the budget, a pause, a watched
