@@ -32,7 +32,7 @@ from fuzzytorch.optim import Traces, td_lambda
 from fuzzytorch.training import Trainer, compile_cache
 from fuzzytorch.training import engine as engine_module
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
-from fuzzytorch.training.engine import Engine, Packer, padded_lanes
+from fuzzytorch.training.engine import Engine, Packer, on_lanes, padded_lanes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -510,45 +510,25 @@ def test_episode_starts_and_resets_between_chunks_do_not_depend_on_the_batch(ove
 
 
 # ---------------------------------------------------------------------------------------------- episode ends
-def test_learners_the_trainer_sees_at_every_end_play_what_ending_inside_the_engine_plays(compiled_batch):
-    """Watched learners (``log.learners``) stop at every episode end and restart at the next call; the others
-    restart inside the call, their ends recorded in the ring: both through the same compiled restart, bit for bit
-    (the same compiled chunk: logging is not part of it)."""
-    log = dataclasses.replace(compiled_batch.cfg.log, learners=[0, 1, 2, 3])
-    watched = Trainer(dataclasses.replace(compiled_batch.cfg, log=log))
-    graphs = compiles()
-    watched.train()
-    assert compiles() == graphs
-    assert_same_run(compiled_batch, watched)
-    assert watched.watched_controllers["pursuer"]  # (recorded at every end)
-
-
-def test_most_episode_ends_happen_inside_the_engine(monkeypatch):
-    """Eagerly, 400 ticks a call: a learner ends episode 1 inside the call (recorded in the ring, drained into the
-    tables after it) and stops at the end of episode 2, the evaluation snapshot (``eval.every=2``), for the trainer."""
-    from fuzzytorch.training import episode_ends
-
-    trainer = make_trainer(3, episodes=6, chunk=400)
-    drained = []
-    original = episode_ends.drain
-    monkeypatch.setattr(episode_ends, "drain", lambda t: (drained.append(int(t.count.sum())), original(t)))
-    ended, _, _ = trainer.step()
-    assert drained == [3] and ended.all() and int(trainer.count.sum()) == 0
-    assert (trainer.lengths[:, :2] > 0).all() and (trainer.lengths[:, 2:] == 0).all()
-    assert (trainer.episode == 3).all() and bool(trainer.restarting.all())  # restarted by the next call
-    assert [record["episode"] for record in trainer.eval_history] == [2]
-    trainer.train()
-    assert sum(drained) == 9 and (trainer.lengths[:, :6] > 0).all()  # episodes 1, 3, 5 inside the engine
-
-
-def test_a_full_ring_stops_a_learner_and_changes_nothing_it_plays(monkeypatch):
-    """With a ring of one row a learner stops at every other end inside a long call: the same trajectories, bit for
-    bit, as with the default ring (eagerly: the same code either way)."""
-    from fuzzytorch.training import episode_ends
-
-    reference = make_trainer(3, episodes=6, chunk=400)
-    reference.train()
-    monkeypatch.setattr(episode_ends, "RING", 1)
-    small = make_trainer(3, episodes=6, chunk=400)
-    small.train()
-    assert_same_run(reference, small)
+def test_the_trainer_marks_restarts_pending_and_the_engine_plays_them():
+    """At an episode end the trainer records the episode and marks the restart pending; the game stays as it ended
+    until the engine's next call starts it (the game's reset of the next episode and the agents' begin_episode, on
+    the padded lanes), so every restart of a run is the engine's, compiled in the chunk."""
+    trainer, twin = make_trainer(3, episodes=4), make_trainer(3, episodes=4)
+    ended = torch.zeros(3, dtype=torch.bool)
+    while not bool(ended.any()):
+        ended, _, _ = trainer.step()
+        twin.step()
+    k = int(ended.nonzero()[0])
+    played = int(trainer.episode[k]) - 2  # the column of the episode that ended
+    assert bool(trainer.restarting[k]) and int(trainer.state.steps[k]) == trainer.lengths[k, played] > 0
+    assert float(trainer.episode_return[k]) == trainer.returns[k, played]
+    twin._restart(twin.restarting.clone())  # by hand, what the engine's next call starts with
+    fresh = on_lanes(16, 3, twin.game.reset, twin.keys, twin.episode)
+    for name, value in fresh._asdict().items():
+        assert torch.equal(getattr(twin.state, name)[k], value[k]), name
+    assert float(twin.episode_return[k]) == 0.0 and not bool(twin.restarting.any())
+    trainer.step(ticks=1)
+    twin.step(ticks=1)
+    for a, b in zip(tree_flatten(trainer.end_state())[0], tree_flatten(twin.end_state())[0], strict=True):
+        assert torch.equal(a, b)

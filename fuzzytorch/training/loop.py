@@ -24,7 +24,6 @@ from fuzzytorch.agents.actor_critic import configured_inputs
 from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
 from fuzzytorch.games.protocol import Box
-from fuzzytorch.training import episode_ends
 from fuzzytorch.training.config import Config
 from fuzzytorch.training.engine import Engine, on_lanes, padded_lanes, write_into
 from fuzzytorch.training.episode_ends import EndingTick, EndState
@@ -108,7 +107,7 @@ class Trainer:
         self.steps = torch.zeros(L, dtype=torch.int64, device=self.device)
         self.frozen = torch.zeros(L, dtype=torch.bool, device=self.device)  # diverged
         self.paused = torch.zeros(L, dtype=torch.bool, device=self.device)  # stopped at an episode end
-        self.restarting = torch.zeros(L, dtype=torch.bool, device=self.device)  # restart pending (engine)
+        self.restarting = torch.zeros(L, dtype=torch.bool, device=self.device)  # at the engine's next call
         # what runs eagerly between chunks runs on the compiled code's padded lanes too (training/engine.on_lanes)
         self.lanes = padded_lanes(L) if getattr(self.game, "pure", True) else L
         self.state = self._on_lanes(self.game.reset, self.keys, self.episode)
@@ -147,11 +146,8 @@ class Trainer:
         # the evader learns).
         self.return_role = self.learning[0] if self.learning else self.roles[0]
         self.tick_function = Tick(self.game, self.agents, return_role=self.return_role)
-        # the tick with the episode ends inside (training/episode_ends.py): restarts, records, the finite check
-        self.statistics = episode_ends.statistics(self.agents, tuple(self.learning))
-        self.ending_tick = self._ending(self.tick_function)
-        self.count = torch.zeros(L, dtype=torch.int64, device=self.device)  # ring rows to drain
-        self.ring = episode_ends.empty_ring(L, len(self.statistics), self.device)
+        # the tick with each call's restarts (training/episode_ends.py), eagerly on the padded lanes
+        self.ending_tick = EndingTick(self.tick_function, tuple(self.learning), self.lanes)
         self.engine = self._engine()
         # the selection games and the final evaluation: learners x starts in one batch, compiled as the ticks are
         self.greedy = GreedyGames(L, self.engine_name == "compiled" and bool(self.learning),
@@ -169,7 +165,8 @@ class Trainer:
             log.info("engine: eager, one tick a call (the game is not a torch function)")
             return Engine(self.ending_tick, self.L, 1, compile=False)
         engine = Engine(self.ending_tick, self.L, self.cfg.train.chunk, self.cfg.train.compile,
-                        lanes_tick=lambda lanes: self._ending(self._tick_for(lanes), lanes), share=self._tick_key())
+                        lanes_tick=lambda lanes: EndingTick(self._tick_for(lanes), tuple(self.learning)),
+                        share=self._tick_key())
         if not self.learning:  # nothing learns (the classical strategies): no tick is played
             return engine
         if engine.compiled:
@@ -192,11 +189,6 @@ class Trainer:
         train["schedule_length"] = self.cfg.train.schedule_length
         classes = [f"{type(x).__module__}.{type(x).__qualname__}" for x in (self.game, *self.agents.values())]
         return repr((cfg, torch.get_num_threads(), classes))
-
-    def _ending(self, tick: Tick, lanes: int | None = None) -> EndingTick:
-        """``tick`` with the episode ends inside, its eager restarts on :attr:`lanes` learner lanes (compiled, the
-        engine pads every tensor itself: ``lanes`` given)."""
-        return EndingTick(tick, tuple(self.learning), self.statistics, self.lanes if lanes is None else lanes)
 
     def _tick_for(self, lanes: int) -> Tick:
         """The same tick for ``lanes`` learners: the game and its agents built for that many (the engine's padded
@@ -275,14 +267,10 @@ class Trainer:
         engine = self.engine if ticks is None else Engine(self.ending_tick, self.L, ticks, compile=False)
         result = engine.run(self.end_state(), self.running)  # updates the tensors in place
         ended, captured, bad = result.ended, result.captured, result.bad
-        episode_ends.drain(self)  # the episodes that ended inside the engine, into the tables
-        bad = bad | episode_ends.unchecked_starts(self)
         if bool(bad.any()):
             self._freeze(bad)
         if bool(ended.any()):
             self._end_episodes(ended & ~bad, captured)
-        else:
-            self._episodes_completed()
         self.learning_time += (time.perf_counter() - start - (self.eval_time - eval_before)
                                - (self.compile_time - compile_before))
         return ended, captured, bad
@@ -294,10 +282,9 @@ class Trainer:
                          self.episode_return, self.episode_td)
 
     def end_state(self) -> EndState:
-        """What the engine plays from and writes into: :meth:`tick_state` and the episode bookkeeping (each
-        learner's episode, its limit for this call, its pending restart, the ring of its ends, its last good state)."""
-        return EndState(self.tick_state(), self.keys, self.episode, episode_ends.limits(self), self.restarting,
-                        self.count, self.ring, self.last_good)
+        """What the engine plays from and writes into: :meth:`tick_state`, the learners' keys and episodes, the
+        restarts pending and the last good states (the tensors themselves)."""
+        return EndState(self.tick_state(), self.keys, self.episode, self.restarting, self.last_good)
 
     def tick(self) -> tuple[Tensor, Tensor, Tensor]:
         """One eager tick of every running learner, episode ends handled (``step(ticks=1)``; for tests and
@@ -305,19 +292,18 @@ class Trainer:
         return self.step(ticks=1)
 
     def _end_episodes(self, ended: Tensor, captured: Tensor) -> None:
-        """The episodes that ended where the engine stopped (an evaluation snapshot, the budget, a pause, a watched
-        learner, a state to check, a full ring): record them, submit evaluation snapshots, mark the next episodes'
-        restarts pending (the engine plays them, training/episode_ends.py)."""
+        """Record the finished episodes, submit evaluation snapshots, and mark the next episodes' restarts pending
+        (the engine plays them at its next call, compiled: training/episode_ends.py)."""
         idx = ended.nonzero().view(-1)
         learners = idx.cpu().numpy()
         done_episode = self.episode[idx].cpu().numpy()  # 1-based episode that just ended
         length = self.state.steps[idx].cpu().numpy()
         cols = done_episode - 1
-        stats = {role: self.agents[role].episode_statistics(self.agents[role].state()) for role in self.learning}
-        episode_ends.record(self, learners, cols, length, captured[idx].cpu().numpy(),
-                            self.episode_return[idx].cpu().numpy(), self.episode_td[idx].cpu().numpy(),
-                            {(role, name): stats[role][name][idx].cpu().numpy() for role, name in self.statistics})
-        episode_ends.record_watched(self, idx, learners, cols)
+        self.lengths[learners, cols] = length
+        self.capture_step[learners, cols] = np.where(captured[idx].cpu().numpy(), length, -1)
+        self.returns[learners, cols] = self.episode_return[idx].cpu().numpy()
+        self.td_abs[learners, cols] = (self.episode_td[idx].cpu().numpy() / np.maximum(length, 1))
+        self._record_agent_episodes(idx, learners, cols, length)
 
         # The state is checked at every episode end; a learner that went non-finite is frozen and restored.
         bad = torch.zeros_like(ended)
@@ -345,14 +331,27 @@ class Trainer:
             self._evaluate_ready_rounds()
         self._episodes_completed()
 
+    def _record_agent_episodes(self, idx: Tensor, learners: np.ndarray, cols: np.ndarray, length: np.ndarray) -> None:
+        """Per-episode agent statistics of the learners that just ended an episode; the watched ones' controllers."""
+        watched = [(i, self.watched.index(k)) for i, k in enumerate(learners.tolist()) if k in self.watched]
+        for role in self.learning:
+            agent = self.agents[role]
+            state = agent.state()
+            for name, value in agent.episode_statistics(state).items():
+                table = self.agent_stats[role].setdefault(name, np.full((self.L, self.E), np.nan))
+                table[learners, cols] = value[idx].cpu().numpy() / np.maximum(length, 1)
+            if watched:
+                for name, value in agent.controller(state).items():
+                    table = self.watched_controllers[role].setdefault(
+                        name, np.full((len(self.watched), self.E, *value.shape[1:]), np.nan))
+                    for i, w in watched:
+                        table[w, cols[i]] = value[idx[i]].cpu().numpy()
+
     def _restart(self, mask: Tensor) -> None:
         """New games and new episodes for the learners in ``mask`` now, eagerly on :attr:`lanes` (what the engine
-        does at a pending restart, :data:`~fuzzytorch.training.episode_ends.WIDTH` learners a tick)."""
+        does at the start of a call for the restarts pending)."""
         live = self.end_state()
-        tick, live = self.ending_tick.prepare(live), live._replace(pending=live.pending | mask)
-        while bool((live.pending & mask).any()):
-            live = tick.padded_restart(live, live.pending & mask)[0]
-        write_into(self.end_state(), live)
+        write_into(live, self.ending_tick.begin(live._replace(pending=live.pending | mask), mask))
 
     def _begin_episodes(self, role: str, mask: Tensor) -> None:
         agent = self.agents[role]
@@ -366,7 +365,7 @@ class Trainer:
 
     def _resume_paused(self) -> None:
         """Learners paused at an episode end (a stopped run, now resumed) start their next episode."""
-        self.restarting |= self.paused & ~self.finished & ~self.frozen  # (restarted by the engine)
+        self.restarting |= self.paused & ~self.finished & ~self.frozen  # (by the engine's next call)
         self.paused = torch.zeros_like(self.paused)
         self.stop_requested = False
 
