@@ -79,7 +79,10 @@ class EndingTick:
     def begin(self, s: EndState, running: Tensor) -> EndState:
         """The pending restarts of the ``running`` learners (bool ``(L,)``): new games and new episodes
         ``s.episode``, on :attr:`lanes` lanes when more than ``L``."""
-        L = running.shape[0]
+        L, mask = running.shape[0], s.pending & running
+        # eagerly, nothing to restart calls no reset (a Gymnasium env's resets every env; traced code never branches)
+        if not torch.compiler.is_compiling() and type(mask) is Tensor and not bool(mask.any()):
+            return s
         return on_lanes(max(self.lanes, L), L, self._begin, s, running)
 
     def _begin(self, s: EndState, running: Tensor) -> EndState:
