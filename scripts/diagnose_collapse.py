@@ -100,7 +100,7 @@ def train(overrides: list[str]) -> dict[str, np.ndarray]:
            "sigmas": np.full((L, E, 2, 3), np.nan), "critic_max_center": np.full((L, E), np.nan),
            "critic_min_sigma": np.full((L, E), np.nan)}
     while bool(trainer.running.any()):  # Trainer.train's loop, reading every learner at its episode end
-        result = trainer.engine.run(trainer.end_state(), trainer.running)
+        result = trainer.engine.run(trainer.tick_state(), trainer.running)
         if bool(result.bad.any()):
             trainer._freeze(result.bad)
         ended = result.ended & ~result.bad

@@ -32,7 +32,7 @@ from fuzzytorch.optim import Traces, td_lambda
 from fuzzytorch.training import Trainer, compile_cache
 from fuzzytorch.training import engine as engine_module
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
-from fuzzytorch.training.engine import Engine, Packer, on_lanes, padded_lanes
+from fuzzytorch.training.engine import Engine, Packer, padded_lanes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -507,28 +507,3 @@ def test_episode_starts_and_resets_between_chunks_do_not_depend_on_the_batch(ove
                         single.agents[role].state()[state_key][0].item(), (episode, role)
             for a, b in zip(tree_flatten(batch.state)[0], tree_flatten(single.state)[0], strict=True):
                 assert torch.equal(a[k], b[0]), episode
-
-
-# ---------------------------------------------------------------------------------------------- episode ends
-def test_the_trainer_marks_restarts_pending_and_the_engine_plays_them():
-    """At an episode end the trainer records the episode and marks the restart pending; the game stays as it ended
-    until the engine's next call starts it (the game's reset of the next episode and the agents' begin_episode, on
-    the padded lanes), so every restart of a run is the engine's, compiled in the chunk."""
-    trainer, twin = make_trainer(3, episodes=4), make_trainer(3, episodes=4)
-    ended = torch.zeros(3, dtype=torch.bool)
-    while not bool(ended.any()):
-        ended, _, _ = trainer.step()
-        twin.step()
-    k = int(ended.nonzero()[0])
-    played = int(trainer.episode[k]) - 2  # the column of the episode that ended
-    assert bool(trainer.restarting[k]) and int(trainer.state.steps[k]) == trainer.lengths[k, played] > 0
-    assert float(trainer.episode_return[k]) == trainer.returns[k, played]
-    twin._restart(twin.restarting.clone())  # by hand, what the engine's next call starts with
-    fresh = on_lanes(16, 3, twin.game.reset, twin.keys, twin.episode)
-    for name, value in fresh._asdict().items():
-        assert torch.equal(getattr(twin.state, name)[k], value[k]), name
-    assert float(twin.episode_return[k]) == 0.0 and not bool(twin.restarting.any())
-    trainer.step(ticks=1)
-    twin.step(ticks=1)
-    for a, b in zip(tree_flatten(trainer.end_state())[0], tree_flatten(twin.end_state())[0], strict=True):
-        assert torch.equal(a, b)

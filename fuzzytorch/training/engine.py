@@ -23,10 +23,7 @@ trajectories to float rounding only: torch's eager kernels and inductor's code r
 
 The chunk stops early once no learner is left active (a lone learner's call ends with its episode).  A learner
 whose episode ended, or whose TD error went non-finite, sits still until the chunk ends; the trainer then ends its
-episode (records, the finite check) and marks its restart pending.  A tick with a ``begin`` (the trainer's
-:class:`~fuzzytorch.training.episode_ends.EndingTick`) is given the whole state at the start of each call, in the
-same compiled graph, before the loop, which carries only the tick's ``part`` of it: the pending restarts are
-compiled code, never the trainer's eager kernels.
+episode as after a single tick.
 
 **Compile once.**  Engines of one process with the same ``share`` key (the trainer's: the configuration without the
 seed, the learner count and the budget) and the same lanes call one compiled chunk: a batch and its single runs, a
@@ -233,7 +230,6 @@ class Engine:
         self.compile_seconds = 0.0
         self._package_failed = False  # a package's call raised: this engine compiles just in time
         self._packer: Packer | None = None
-        self._spec = None  # the structure of the state run() is given (the packer's: the loop's part of it)
         self._function: Callable[..., tuple] | None = None
         self.retried = False
 
@@ -241,22 +237,14 @@ class Engine:
     def _run_eager(self, s: TickState, running: Tensor) -> TickResult:
         ended = torch.zeros_like(running)
         captured, bad = ended.clone(), ended.clone()
-        whole, tick = None, self.tick
-        if hasattr(tick, "begin"):  # (the trainer's EndingTick: its restarts, then the loop on its part)
-            whole = tick.begin(s, running)
-            s, tick = tick.part(whole), tick.tick
         for _ in range(self.chunk):
             active = running & ~ended & ~bad
             if not bool(active.any()):
                 break
-            result = tick(s, active)
+            result = self.tick(s, active)
             s = result.state
             ended, captured, bad = ended | result.ended, captured | result.captured, bad | result.bad
-        return TickResult(s if whole is None else self.tick.joined(whole, s), ended, captured, bad)
-
-    def _loop_part(self, tree: object) -> object:
-        """What the loop of ticks carries: the tick's ``part`` of the state, when it has one."""
-        return self._lanes_tick.part(tree) if hasattr(self._lanes_tick, "part") else tree
+        return TickResult(s, ended, captured, bad)
 
     # ------------------------------------------------------------------ compiled
     def _chunk(self, running: Tensor, *leaves: Tensor) -> Tensor:
@@ -271,12 +259,6 @@ class Engine:
         carry.
         """
         packer, chunk, tick = self._packer, self.chunk, self._lanes_tick
-        if hasattr(tick, "begin"):  # the tick's work at the call's start (EndingTick's restarts), in the same graph
-            whole = tree_unflatten(list(leaves), self._spec)
-            for leaf, value in zip(leaves, tree_flatten(tick.begin(whole, running))[0], strict=True):
-                if value is not leaf:
-                    leaf.copy_(value)
-            leaves, tick = tuple(tree_flatten(tick.part(whole))[0]), tick.tick
 
         def cond(k: Tensor, flags: Tensor, *carry: Tensor) -> Tensor:
             return (k < chunk) & (running & (flags[0] == 0) & (flags[2] == 0)).any()
@@ -306,6 +288,8 @@ class Engine:
             log.info("engine: compiling %d ticks per call for %d learners (about 10-30 s the first time, under a "
                      "second when this shape is in the compile cache; %d lanes)", self.chunk, self.learners,
                      self.lanes)
+            if self._lanes_tick is None:
+                self._lanes_tick = self._make_lanes_tick(self.lanes)
             function = None if self._package_failed else self._ahead_of_time(args)
             if function is None:
                 function = self._just_in_time()
@@ -317,12 +301,13 @@ class Engine:
         tracing = _cacheable_while_loop() if getattr(function, "loader", None) is None else contextlib.nullcontext()
         # the leaves the loop writes in place, as they were: a call that fails after some ticks (an error raised by
         # the compiled code, not by the compile) leaves none of them half-written for the retry or the eager ticks
-        saved = [leaf.clone() for leaf in args[1:]]
+        apart = self._packer.apart(list(args[1:]))
+        saved = [leaf.clone() for leaf in apart]
         try:
             with tracing:
                 out = function(*args)
         except Exception as error:  # no C++ compiler, an op inductor cannot lower, …: the same ticks, eagerly
-            for leaf, old in zip(args[1:], saved, strict=True):
+            for leaf, old in zip(apart, saved, strict=True):
                 leaf.copy_(old)
             if getattr(function, "loader", None) is not None:  # a package that loads but cannot run: never again
                 log.warning("engine: the compiled package failed when called (%s: %s); compiling just in time",
@@ -330,12 +315,12 @@ class Engine:
                 compile_cache.forget(function)
                 self._package_failed = True
                 return self._compile(args, start)
-            if self._packer.apart(tree_flatten(self._loop_part(tree_unflatten(list(args[1:]), self._spec)))[0]):
+            if apart:
                 # torch 2.13 cannot trace a torch.func transform (a user's agent taking gradients by torch.func)
                 # in a loop body that writes in place: the same loop with every leaf carried
                 log.info("engine: the compile with the large leaves updated in place failed (%s); compiling with "
                          "every leaf carried", type(error).__name__)
-                self._packer = Packer(self._loop_part(tree_unflatten(list(args[1:]), self._spec)), self.lanes)
+                self._packer = Packer(tree_unflatten(list(args[1:]), self._packer.spec), self.lanes)
                 self.retried = True
                 return self._compile(args, start)
             log.warning("engine: torch.compile failed (%s: %s); running the ticks eagerly", type(error).__name__,
@@ -375,11 +360,8 @@ class Engine:
             leaves, spec = tree_flatten(s)
             lanes, pad = self._lanes_in(leaves, running)
             if self._packer is None:
-                if self._lanes_tick is None:
-                    self._lanes_tick = self._make_lanes_tick(self.lanes)
-                self._spec = spec
-                self._packer = Packer(self._loop_part(tree_unflatten(lanes[1:], spec)), self.lanes, APART)
-            elif spec != self._spec:
+                self._packer = Packer(tree_unflatten(lanes[1:], spec), self.lanes, APART)
+            elif spec != self._packer.spec:
                 raise ValueError("the training state changed structure between chunks (an agent's state gained or "
                                  "lost an entry)")
             flags = self._function(*lanes) if self._function is not None else self._compile(lanes)

@@ -23,10 +23,9 @@ from fuzzytorch.agents import METHODS, make_agent
 from fuzzytorch.agents.actor_critic import configured_inputs
 from fuzzytorch.agents.base import Agent, masked_copy_
 from fuzzytorch.agents.classical import ClassicalAgent
-from fuzzytorch.games.protocol import Box
+from fuzzytorch.games.protocol import Box, select
 from fuzzytorch.training.config import Config
 from fuzzytorch.training.engine import Engine, on_lanes, padded_lanes, write_into
-from fuzzytorch.training.episode_ends import EndingTick, EndState
 from fuzzytorch.training.greedy import GreedyGames, GreedyPolicy
 from fuzzytorch.training.scoring import default_select_positions, selection_scores, training_starts
 from fuzzytorch.training.tick import Tick, TickState
@@ -107,7 +106,6 @@ class Trainer:
         self.steps = torch.zeros(L, dtype=torch.int64, device=self.device)
         self.frozen = torch.zeros(L, dtype=torch.bool, device=self.device)  # diverged
         self.paused = torch.zeros(L, dtype=torch.bool, device=self.device)  # stopped at an episode end
-        self.restarting = torch.zeros(L, dtype=torch.bool, device=self.device)  # at the engine's next call
         # what runs eagerly between chunks runs on the compiled code's padded lanes too (training/engine.on_lanes)
         self.lanes = padded_lanes(L) if getattr(self.game, "pure", True) else L
         self.state = self._on_lanes(self.game.reset, self.keys, self.episode)
@@ -146,8 +144,6 @@ class Trainer:
         # the evader learns).
         self.return_role = self.learning[0] if self.learning else self.roles[0]
         self.tick_function = Tick(self.game, self.agents, return_role=self.return_role)
-        # the tick with each call's restarts (training/episode_ends.py), eagerly on the padded lanes
-        self.ending_tick = EndingTick(self.tick_function, tuple(self.learning), self.lanes)
         self.engine = self._engine()
         # the selection games and the final evaluation: learners x starts in one batch, compiled as the ticks are
         self.greedy = GreedyGames(L, self.engine_name == "compiled" and bool(self.learning),
@@ -163,10 +159,9 @@ class Trainer:
         one tick a call), on learner lanes padded so that learner ``k``'s numbers do not depend on the batch."""
         if not getattr(self.game, "pure", True):
             log.info("engine: eager, one tick a call (the game is not a torch function)")
-            return Engine(self.ending_tick, self.L, 1, compile=False)
-        engine = Engine(self.ending_tick, self.L, self.cfg.train.chunk, self.cfg.train.compile,
-                        lanes_tick=lambda lanes: EndingTick(self._tick_for(lanes), tuple(self.learning)),
-                        share=self._tick_key())
+            return Engine(self.tick_function, self.L, 1, compile=False)
+        engine = Engine(self.tick_function, self.L, self.cfg.train.chunk, self.cfg.train.compile,
+                        lanes_tick=self._tick_for, share=self._tick_key())
         if not self.learning:  # nothing learns (the classical strategies): no tick is played
             return engine
         if engine.compiled:
@@ -264,9 +259,11 @@ class Trainer:
 
         Returns bool ``(L,)`` masks: episodes that ended, ended by capture, learners that diverged."""
         start, eval_before, compile_before = time.perf_counter(), self.eval_time, self.compile_time
-        engine = self.engine if ticks is None else Engine(self.ending_tick, self.L, ticks, compile=False)
-        result = engine.run(self.end_state(), self.running)  # updates the tensors in place
-        ended, captured, bad = result.ended, result.captured, result.bad
+        if ticks is None:
+            result = self.engine.run(self.tick_state(), self.running)  # updates the tensors in place
+            ended, captured, bad = result.ended, result.captured, result.bad
+        else:
+            ended, captured, bad = self._eager_ticks(ticks)
         if bool(bad.any()):
             self._freeze(bad)
         if bool(ended.any()):
@@ -281,19 +278,27 @@ class Trainer:
         return TickState(self.state, {role: agent.state() for role, agent in self.agents.items()}, self.steps,
                          self.episode_return, self.episode_td)
 
-    def end_state(self) -> EndState:
-        """What the engine plays from and writes into: :meth:`tick_state`, the learners' keys and episodes, the
-        restarts pending and the last good states (the tensors themselves)."""
-        return EndState(self.tick_state(), self.keys, self.episode, self.restarting, self.last_good)
-
     def tick(self) -> tuple[Tensor, Tensor, Tensor]:
         """One eager tick of every running learner, episode ends handled (``step(ticks=1)``; for tests and
         inspection)."""
         return self.step(ticks=1)
 
+    def _eager_ticks(self, ticks: int) -> tuple[Tensor, Tensor, Tensor]:
+        live = self.tick_state()
+        ended = torch.zeros_like(self.running)
+        captured, bad = ended.clone(), ended.clone()
+        with torch.no_grad():
+            for _ in range(ticks):
+                active = self.running & ~ended & ~bad
+                if not bool(active.any()):
+                    break
+                result = self.tick_function(live, active)
+                write_into(live, result.state)
+                ended, captured, bad = ended | result.ended, captured | result.captured, bad | result.bad
+        return ended, captured, bad
+
     def _end_episodes(self, ended: Tensor, captured: Tensor) -> None:
-        """Record the finished episodes, submit evaluation snapshots, and mark the next episodes' restarts pending
-        (the engine plays them at its next call, compiled: training/episode_ends.py)."""
+        """Record the finished episodes, submit evaluation snapshots, and start the next episodes."""
         idx = ended.nonzero().view(-1)
         learners = idx.cpu().numpy()
         done_episode = self.episode[idx].cpu().numpy()  # 1-based episode that just ended
@@ -326,7 +331,11 @@ class Trainer:
         if stop_after is not None or self.stop_requested:
             limit = self.episode > (stop_after if stop_after is not None else 0)
             self.paused |= pause & (limit | self.stop_requested)
-        self.restarting |= ended & ~self.finished & ~self.paused
+        restart = ended & ~self.finished & ~self.paused
+        if bool(restart.any()):
+            self._restart(restart)
+        self.episode_return = torch.where(ended, torch.zeros_like(self.episode_return), self.episode_return)
+        self.episode_td = torch.where(ended, torch.zeros_like(self.episode_td), self.episode_td)
         if every > 0 and self.pending:
             self._evaluate_ready_rounds()
         self._episodes_completed()
@@ -348,10 +357,12 @@ class Trainer:
                         table[w, cols[i]] = value[idx[i]].cpu().numpy()
 
     def _restart(self, mask: Tensor) -> None:
-        """New games and new episodes for the learners in ``mask`` now, eagerly on :attr:`lanes` (what the engine
-        does at the start of a call for the restarts pending)."""
-        live = self.end_state()
-        write_into(live, self.ending_tick.begin(live._replace(pending=live.pending | mask), mask))
+        """New games and new episodes for the learners in ``mask``."""
+        self.state = select(mask, self._on_lanes(self.game.reset, self.keys, self.episode), self.state)
+        for role in self.learning:
+            self._begin_episodes(role, mask)
+            for name, value in self.agents[role].state().items():
+                masked_copy_(self.last_good[role][name], value, mask)
 
     def _begin_episodes(self, role: str, mask: Tensor) -> None:
         agent = self.agents[role]
@@ -365,9 +376,11 @@ class Trainer:
 
     def _resume_paused(self) -> None:
         """Learners paused at an episode end (a stopped run, now resumed) start their next episode."""
-        self.restarting |= self.paused & ~self.finished & ~self.frozen  # (by the engine's next call)
+        restart = self.paused & ~self.finished & ~self.frozen
         self.paused = torch.zeros_like(self.paused)
         self.stop_requested = False
+        if bool(restart.any()):
+            self._restart(restart)
 
     def _freeze(self, bad: Tensor) -> None:
         """Freeze diverged learners: report them and put back their last finite parameters."""

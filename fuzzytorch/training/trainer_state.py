@@ -32,7 +32,6 @@ def trainer_state_dict(self) -> dict:
         "game_state": {k: v.clone() for k, v in self.state._asdict().items()},
         "counters": {"episode": self.episode.clone(), "steps": self.steps.clone(),
                      "frozen": self.frozen.clone(), "paused": self.paused.clone(),
-                     "restarting": self.restarting.clone(),
                      "episode_return": self.episode_return.clone(), "episode_td": self.episode_td.clone()},
         "records": {"capture_step": torch.from_numpy(self.capture_step.copy()),
                     "returns": torch.from_numpy(self.returns.copy()),
@@ -65,9 +64,6 @@ def load_trainer_state(self, state: dict) -> None:
     c = state["counters"]
     self.episode, self.steps = c["episode"].clone(), c["steps"].clone()
     self.frozen, self.paused = c["frozen"].clone(), c["paused"].clone()
-    # restarts the engine plays at the learners' next ticks (a checkpoint before episode ends moved into the engine
-    # restarted every learner at its episode end: none pending)
-    self.restarting = c["restarting"].clone() if "restarting" in c else torch.zeros_like(self.paused)
     self.episode_return, self.episode_td = c["episode_return"].clone(), c["episode_td"].clone()
     r = state["records"]
     played = r["lengths"].shape[1]  # the checkpoint's budget; a resumed run may have a larger one
