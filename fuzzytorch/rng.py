@@ -81,8 +81,12 @@ def _mix(keys: Tensor, counter: Tensor) -> Tensor:
     return _lowbias32(_lowbias32(counter.to(torch.int64) & _MASK32) ^ keys)
 
 
-def _with_stream(mixed: Tensor, stream: int) -> Tensor:
-    return _lowbias32(mixed ^ _lowbias32_int(stream))
+def _with_stream(mixed: Tensor, stream: int | Tensor) -> Tensor:
+    """``stream`` a Python int (one stream for every element: a constant), or an int64 tensor broadcast against
+    ``mixed`` (a stream per element: roles stacked in one batch, :meth:`fuzzytorch.agents.base.Agent.stacked`);
+    both hash it by the same ``lowbias32``, so an element draws the same bits either way."""
+    hashed = _lowbias32_int(stream) if isinstance(stream, int) else _lowbias32(stream.to(torch.int64) & _MASK32)
+    return _lowbias32(mixed ^ hashed)
 
 
 def _lowbias32_int(x: int) -> int:
@@ -94,8 +98,9 @@ def _lowbias32_int(x: int) -> int:
     return x ^ (x >> 16)
 
 
-def random_bits(keys: Tensor, stream: int, counter: Tensor) -> Tensor:
-    """32 random bits (as int64 in ``[0, 2**32)``) per element, a pure function of (key, stream, counter)."""
+def random_bits(keys: Tensor, stream: int | Tensor, counter: Tensor) -> Tensor:
+    """32 random bits (as int64 in ``[0, 2**32)``) per element, a pure function of (key, stream, counter); ``stream``
+    an int, or an int64 tensor of one stream per element (broadcast: the same bits as each element's int)."""
     return _with_stream(_mix(keys, counter), stream)
 
 
@@ -103,12 +108,12 @@ def _to_uniform(bits: Tensor, dtype: torch.dtype) -> Tensor:
     return (bits.to(dtype) + 0.5) * (1.0 / 2**32)
 
 
-def uniform(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
+def uniform(keys: Tensor, stream: int | Tensor, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
     """Uniform numbers in the open interval (0, 1)."""
     return _to_uniform(random_bits(keys, stream, counter), dtype)
 
 
-def normal(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
+def normal(keys: Tensor, stream: int | Tensor, counter: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
     """Standard normal numbers by Box–Muller on two uniforms drawn from streams ``stream`` and
     ``stream + SECOND_UNIFORM_OFFSET``."""
     mixed = _mix(keys, counter)  # shared by both uniforms
@@ -117,7 +122,7 @@ def normal(keys: Tensor, stream: int, counter: Tensor, dtype: torch.dtype = torc
     return torch.sqrt(-2.0 * torch.log(u1)) * torch.cos((2.0 * math.pi) * u2)
 
 
-def randint(keys: Tensor, stream: int, counter: Tensor, high: int) -> Tensor:
+def randint(keys: Tensor, stream: int | Tensor, counter: Tensor, high: int) -> Tensor:
     """Integers in ``[0, high)`` (the modulo bias is below ``high / 2**32``)."""
     return random_bits(keys, stream, counter) % high
 
