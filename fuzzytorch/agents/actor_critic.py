@@ -17,6 +17,7 @@ each method's file keeps only its critic and what its actor's signal adds.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -219,6 +220,12 @@ def exploration_signal(error: Tensor, explored: Tensor, u: Tensor, noise_std: Te
     return error * (explored - u) / noise_std
 
 
+def _same_inputs(a: FuzzyInputs, b: FuzzyInputs) -> bool:
+    """Whether two agents' inputs see the same observations with the same sets (what stacking needs)."""
+    return (a.names, a.index, a.mirrored, a.counts) == (b.names, b.index, b.mirrored, b.counts) and \
+        torch.equal(a.centers, b.centers) and torch.equal(a.sigmas, b.sigmas)
+
+
 class FuzzyActorCritic(Agent):
     """Base class of the fuzzy actor–critics: the fuzzy actor, its exploration and its step; a subclass builds the
     critic (:meth:`build_critic`) and writes :meth:`learn` from :meth:`td_target`, :meth:`updating` and
@@ -277,6 +284,26 @@ class FuzzyActorCritic(Agent):
         """The names of the critic's tuned parameters: a fuzzy critic's are the actor's (centres, widths and
         consequents with ``tune_inputs``, else the consequents)."""
         return self.actor_trained
+
+    def stacked(self, agents: Sequence[Agent]) -> FuzzyActorCritic | None:
+        """A shell of this class for the ``len(agents) · L`` lanes of ``agents`` side by side
+        (:meth:`~fuzzytorch.agents.base.Agent.stacked`), where every one is of this class with the same settings,
+        inputs and learner count (None otherwise, and for a class whose constructor takes no ``inputs``); its
+        ``stream`` is an int64 tensor of one stream per lane, each its own agent's."""
+        if "inputs" not in inspect.signature(type(self)).parameters:  # (Dai's fixed features): role by role
+            return None
+        same = all(type(a) is type(self) and a.cfg == self.cfg and a.learners == self.learners
+                   and a.max_steer == self.max_steer and a.episodes == self.episodes
+                   and _same_inputs(a.inputs, self.inputs) and isinstance(a.stream, int) for a in agents)
+        if not same:
+            return None
+        lanes = len(agents) * self.learners
+        shell = type(self)(self.cfg, lanes, self.keys.repeat(len(agents)), self.max_steer, self.episodes,
+                           dtype=self.noise_std.dtype, device=self.keys.device, stream=self.stream,
+                           inputs=self.inputs)
+        shell.stream = torch.tensor([a.stream for a in agents], dtype=torch.int64,
+                                    device=self.keys.device).repeat_interleave(self.learners)
+        return shell
 
     # ------------------------------------------------------------------ the actor
     def u(self, state: State, obs: Tensor) -> Tensor:

@@ -24,7 +24,7 @@ tensor value (use ``torch.where``), so that they trace into one graph.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple
 
 import torch
@@ -143,6 +143,16 @@ class Agent(nn.Module):
     def greedy(self, state: State, obs: Tensor) -> Tensor:
         """Greedy action for observations ``(L, *, 4)`` -> ``(L, *)``."""
         raise NotImplementedError
+
+    def stacked(self, agents: Sequence[Agent]) -> Agent | None:
+        """One agent whose ``act`` and ``learn`` serve ``agents`` (``self`` among them: roles of one game played by
+        one method) side by side, or None where they cannot share a call (the default).
+
+        The agent returned is a shell for ``len(agents) · L`` learner lanes, lane ``i · L + k`` learner ``k`` of
+        ``agents[i]``: its functions take the agents' states concatenated along the learner dim, and every lane
+        draws on the random stream of its own agent, so each agent learns exactly what it would alone (the tick
+        calls it for a game's :attr:`~fuzzytorch.games.protocol.Game.role_groups`)."""
+        return None
 
     def episode_statistics(self, state: State) -> State:
         """Per-learner sums ``(L,)`` over the current episode's ticks of quantities the agent tracks (for

@@ -211,6 +211,12 @@ class MultiPursuerGame:
         return (*self.pursuer_roles, EVADER)
 
     @property
+    def role_groups(self) -> tuple[tuple[str, ...], ...]:
+        """The pursuers: roles with the same spaces, which one method's agent plays stacked (one ``act`` and one
+        ``learn`` for all ``n``, :class:`~fuzzytorch.training.tick.Tick`), each still its own learner."""
+        return (self.pursuer_roles,)
+
+    @property
     def pursuer_roles(self) -> tuple[str, ...]:
         return tuple(f"pursuer_{i}" for i in range(self.pursuers))
 

@@ -13,6 +13,8 @@ with no branch on a tensor's value and no host sync, so that the engine compiles
 Any number of roles; each role has an observation space (names and ranges, from which a fuzzy agent builds its
 input sets) and an action space (continuous bounds, or ``n`` discrete actions).  A continuous action is ``(L,)``
 for a one-dimensional space (every game here) and ``(L, A)`` otherwise; a discrete action is an int64 ``(L,)``.
+A game may also name ``role_groups``, tuples of roles with the same spaces (the pursuers of ``game=multi_pursuer``),
+which the tick plays stacked where one method's agents play them (:class:`~fuzzytorch.training.tick.Tick`).
 """
 
 from __future__ import annotations

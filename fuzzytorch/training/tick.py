@@ -7,6 +7,13 @@
 It knows the game and agent protocols only (:mod:`fuzzytorch.games.protocol`, :mod:`fuzzytorch.agents.base`): any
 game with any number of roles, each played by an agent (a learner, or a strategy that never learns).
 
+Roles of a game's :attr:`~fuzzytorch.games.protocol.Game.role_groups` played by agents of one method with the same
+settings are **stacked**: one call of ``act`` and one of ``learn`` serve the whole group, on the roles' states,
+observations and transitions concatenated along the learner dim (``n · L`` lanes, lane ``i · L + k`` learner ``k`` of
+the group's ``i``-th role; :meth:`~fuzzytorch.agents.base.Agent.stacked`), and the results are split back per role.
+Each role keeps its own state (its own actor and critic) and its own random stream; the traced tick holds one
+agent's graph for the group instead of one per role.
+
 Learners that are not ``active`` (finished, frozen, paused, or whose episode ended earlier in a chunk) sit still:
 their game, counters and agent states do not move.  Everything random is keyed by each learner's own counters
 (:mod:`fuzzytorch.rng`), so a learner's trajectory does not depend on which other learners share the batch.
@@ -15,7 +22,7 @@ their game, counters and agent states do not move.  Everything random is keyed b
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import torch
@@ -57,28 +64,56 @@ class Tick:
             :class:`TickState`.
         return_sign: the logged return is ``return_sign ×`` the reward of ``return_role``.
         return_role: the role whose reward is logged (default: the game's first role).
+        stack: stack the roles of each of the game's ``role_groups`` whose agents can share a call (default);
+            False plays every role by its own agent (the same numbers to float rounding, a graph per role).
+
+    Attributes:
+        units: ``(roles, agent)`` pairs, one call of ``act`` and ``learn`` each: a stacked group's shell, or one
+            role's own agent.
     """
 
     game: Game
     agents: Mapping[str, Agent]
     return_sign: float = 1.0
     return_role: str | None = None
+    stack: bool = True
+    units: tuple[tuple[tuple[str, ...], Agent], ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        units, stacked = [], set()
+        for group in getattr(self.game, "role_groups", ()) if self.stack else ():
+            members = [self.agents[role] for role in group]
+            shell = members[0].stacked(members) if len(group) > 1 else None
+            if shell is not None:
+                units.append((tuple(group), shell))
+                stacked.update(group)
+        units += [((role,), self.agents[role]) for role in self.game.roles if role not in stacked]
+        object.__setattr__(self, "units", tuple(units))
 
     def __call__(self, s: TickState, active: Tensor) -> TickResult:
         """Plays one tick for the learners in ``active`` (bool ``(L,)``)."""
         game, roles = self.game, self.game.roles
         obs = game.observe(s.game)
-        actions = {role: self.agents[role].act(s.agents[role], obs[role], s.steps) for role in roles}
+        actions: dict[str, Tensor] = {}
+        for group, agent in self.units:
+            n = len(group)
+            actions.update(_split(agent.act(_joined(s.agents, group), _cat(obs, group), _repeat(s.steps, n)), group))
         result = game.step(s.game, actions)
         next_obs = game.observe(result.state)
         term, trunc = result.terminated, result.truncated
         agents: dict[str, State] = {}
+        td_errors: dict[str, Tensor] = {}
+        for group, agent in self.units:
+            n = len(group)
+            transition = Transition(_cat(obs, group), _cat(actions, group), _cat(result.applied, group),
+                                    _cat(result.reward, group), _cat(next_obs, group), _repeat(term, n),
+                                    _repeat(trunc, n), _repeat(active, n))
+            state, td_error = agent.learn(_joined(s.agents, group), transition)
+            agents.update(_split(state, group))
+            td_errors.update(_split(td_error, group))
         td = torch.zeros_like(s.episode_return)
-        for role in roles:
-            transition = Transition(obs[role], actions[role], result.applied[role], result.reward[role], next_obs[role],
-                                    term, trunc, active)
-            agents[role], td_error = self.agents[role].learn(s.agents[role], transition)
-            td = td + td_error.abs()
+        for role in roles:  # (in the roles' order, stacked or not)
+            td = td + td_errors[role].abs()
         zero = torch.zeros_like(s.episode_return)
         reward = result.reward[self.return_role or roles[0]].to(zero.dtype)
         state = TickState(
@@ -90,3 +125,31 @@ class Tick:
         )
         ended = active & (term | trunc)
         return TickResult(state, ended, ended & term, active & ~torch.isfinite(td))
+
+
+def _cat(values: Mapping[str, Tensor], group: tuple[str, ...]) -> Tensor:
+    """The group's tensors concatenated along the learner dim (one role's as it is)."""
+    return values[group[0]] if len(group) == 1 else torch.cat([values[role] for role in group])
+
+
+def _repeat(x: Tensor, n: int) -> Tensor:
+    """A per-learner ``(L,)`` tensor for each of ``n`` stacked roles."""
+    return x if n == 1 else x.repeat(n)
+
+
+def _joined(states: Mapping[str, State], group: tuple[str, ...]) -> State:
+    """The group's agent states, entry by entry concatenated along the learner dim."""
+    if len(group) == 1:
+        return states[group[0]]
+    return {name: torch.cat([states[role][name] for role in group]) for name in states[group[0]]}
+
+
+def _split(value: Any, group: tuple[str, ...]) -> dict[str, Any]:
+    """``{role: its lanes}`` of a stacked result (a tensor, or a state of tensors), the inverse of :func:`_cat`."""
+    if len(group) == 1:
+        return {group[0]: value}
+    n = len(group)
+    if isinstance(value, Tensor):
+        return dict(zip(group, value.chunk(n), strict=True))
+    parts = {name: tensor.chunk(n) for name, tensor in value.items()}
+    return {role: {name: chunks[i] for name, chunks in parts.items()} for i, role in enumerate(group)}

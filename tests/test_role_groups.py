@@ -1,0 +1,101 @@
+"""Roles stacked in one agent's call (a game's ``role_groups``, the multi-pursuer game's pursuers): each keeps its
+own state and random stream, and the stacked tick plays the per-role tick's numbers."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+from conftest import compose
+from torch.utils._pytree import tree_flatten
+
+from fuzzytorch import rng
+from fuzzytorch.agents.base import Agent
+from fuzzytorch.training import Trainer, to_config
+from fuzzytorch.training.tick import Tick
+
+MULTI = ["game=multi_pursuer", "game.frame=line_of_sight", "method.n_mfs=[3,7]", "eval.every=0",
+         "train.progress=false"]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def trainer(*overrides: str) -> Trainer:
+    return Trainer(to_config(compose([*MULTI, *overrides])))
+
+
+def test_a_tensor_of_streams_draws_each_elements_int_stream():
+    keys, steps = rng.learner_keys(3, 4).repeat(3), torch.arange(12) * 7
+    streams = torch.tensor([1, 101, 2101]).repeat_interleave(4)
+    for draw in (rng.normal, rng.uniform, rng.random_bits):
+        together = draw(keys, streams, steps)
+        for i, stream in enumerate((1, 101, 2101)):
+            assert torch.equal(together[4 * i:4 * i + 4], draw(keys[:4], stream, steps[4 * i:4 * i + 4]))
+
+
+def test_the_pursuers_are_one_unit_of_the_tick_and_the_evader_its_own():
+    t = trainer("game.pursuers=4", "learners=2", "train.compile=false")
+    units = [(group, type(agent).__name__, agent.learners) for group, agent in t.tick_function.units]
+    assert units == [(("pursuer_0", "pursuer_1", "pursuer_2", "pursuer_3"), "FACLAgent", 8),
+                     (("evader",), "ClassicalAgent", 2)]
+    shell = t.tick_function.units[0][1]
+    expected = [rng.role_stream(f"pursuer_{i}", roles=t.roles) for i in range(4)]
+    assert shell.stream.tolist() == [s for s in expected for _ in range(2)]  # lane i·L + k: pursuer i's stream
+    assert expected == [1, 101, 201, 301]
+    assert [group for group, _ in Tick(t.game, t.agents, stack=False).units] == [(role,) for role in t.roles]
+
+
+def test_stacked_ticks_play_the_per_role_ticks_numbers_bit_for_bit():
+    """30 eager ticks of three learners (one inactive), n = 4: every leaf of the state and every mask the same."""
+    t = trainer("game.pursuers=4", "learners=3", "train.compile=false")
+    stacked, per_role = t.tick_function, Tick(t.game, t.agents, return_role=t.return_role, stack=False)
+    s, active = t.tick_state(), torch.tensor([True, False, True])
+    for _ in range(30):
+        a, b = stacked(s, active), per_role(s, active)
+        for x, y in zip(tree_flatten(a)[0], tree_flatten(b)[0], strict=True):
+            assert torch.equal(x, y)
+        s = a.state
+    assert torch.equal(s.steps, torch.tensor([30, 0, 30]))
+
+
+def test_agents_of_different_settings_play_role_by_role():
+    t = trainer("game.pursuers=2", "learners=2", "train.compile=false")
+    a, b = t.agents["pursuer_0"], t.agents["pursuer_1"]
+    assert a.stacked([a, b]) is not None
+    b.cfg = dataclasses.replace(b.cfg, gamma=0.5)
+    assert a.stacked([a, b]) is None
+    assert [group for group, _ in Tick(t.game, t.agents).units] == [("pursuer_0",), ("pursuer_1",), ("evader",)]
+    assert Agent(2).stacked([Agent(2), Agent(2)]) is None  # the default: never
+
+
+def test_classical_pursuers_are_not_stacked():
+    t = Trainer(to_config(compose(["game=multi_pursuer", "game.pursuers=3", "method=classical", "eval.every=0"])))
+    assert [group for group, _ in t.tick_function.units] == [(role,) for role in t.roles]
+
+
+@pytest.mark.slow
+def test_a_compiled_stacked_batch_is_its_single_runs_and_the_eager_ticks():
+    """n = 3, 17 learners on 32 lanes (96 pursuer lanes): learners 0 and 16 are their single compiled runs bit for
+    bit, and the batch plays what the eager stacked engine plays, to float rounding."""
+    short = ["game.pursuers=3", "train.episodes=3"]
+    batch = trainer(*short, "learners=17", "seed=0")
+    batch.train()
+    assert batch.engine.compiled and batch.engine.lanes == 32
+    from test_engine import assert_same_learner
+
+    for k in (0, 16):
+        single = trainer(*short, "learners=1", f"seed={k}")
+        single.train()
+        assert_same_learner(batch, k, single)
+    eager = trainer(*short, "learners=17", "seed=0", "train.compile=false")
+    eager.train()
+    for role in batch.learning:
+        for name, value in eager.agents[role].state().items():
+            torch.testing.assert_close(batch.agents[role].state()[name], value, rtol=1e-9, atol=1e-9)
