@@ -22,6 +22,10 @@ Sections (``--only``):
 - ``classic``: Gymnasium's classic control in torch: a random policy's env-steps/s at 4096 envs (eager and
   compiled), where an eager Pendulum tick goes at 1024 learners (3, 5, 7 sets per input), and training on
   ``game=pendulum`` (its default method) against ``qlfis_robust`` on the two-car game at 1024 learners.
+- ``multi``: ``game=multi_pursuer`` compiled at n = 4, 16 learners, in pursuer-steps/s (learner-steps/s × n), the
+  pursuers stacked in one agent's call and played role by role, against the two-car game with the same method
+  (FACL) at the same learner count, each from empty compile caches with its compile's wall time
+  (``benchmarks/bench_multi.py``).
 - ``scaling``: µs per learner-step against learners, rules (3, 5, 7 sets per input) and episode length; the plot
   is saved as ``benchmarks/scaling.png``.
 
@@ -402,8 +406,21 @@ def profile_tick(game: str, learners: int, n_mfs: int, ticks: int = 20) -> None:
           f"learner-step; the ops of the most self time (profiled): {top}", flush=True)
 
 
+def section_multi(args: argparse.Namespace, cache: dict) -> None:
+    """The multi-pursuer game's compiled speed per pursuer-step against the two-car game's (FACL, 16 learners, one
+    thread, CPU time), each in a fresh process with empty compile caches; every rate beside the numpy yardstick."""
+    from bench_multi import rows
+
+    yardstick = cache.get("yardstick") or yardstick_rate()
+    cache["yardstick"] = yardstick
+    print(f"\n## The multi-pursuer game compiled, per pursuer-step (FACL, 16 learners, 1 thread, CPU time; numpy "
+          f"yardstick {yardstick:,.0f} learner-steps/s)", flush=True)
+    rows([4], 16, args.seconds, True, yardstick)
+
+
 SECTIONS = {"ticks": section_ticks, "compile": section_compile, "single": section_single,
-            "comparison": section_comparison, "scaling": section_scaling, "classic": section_classic}
+            "comparison": section_comparison, "scaling": section_scaling, "classic": section_classic,
+            "multi": section_multi}
 
 
 def main() -> None:
