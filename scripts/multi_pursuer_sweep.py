@@ -8,7 +8,8 @@ encirclement condition n · asin(v_p/v_e) ≥ π; and the paths of a capture and
 Trains ``--learners`` learners (seeds 0, 1, …) of ``game=multi_pursuer game.pursuers=n`` (its default FACL, with the
 overrides after ``--``; compiled, or eagerly with ``--eager``) for each ``n`` into ``OUT_DIR/n<n>/`` (a run whose
 ``results.json`` is there already is read, not trained again; with ``--no-train`` a missing one is left out), then
-writes ``OUT_DIR/multi_pursuer.md`` (the table), ``docs/multi_pursuer_sweep.png`` and ``docs/multi_pursuer_paths.png``.
+writes ``OUT_DIR/multi_pursuer.md`` (the table), ``OUT_DIR/multi_pursuer_sweep.png`` and
+``OUT_DIR/multi_pursuer_paths.png`` (the README's figures are these, copied into ``docs/``).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fuzzytorch._io import write_text, write_with
 from fuzzytorch.training.multi_pursuer import capture_rate, median_time
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -157,7 +159,7 @@ def sweep_figure(rows: list[dict], path: Path, overrides: str = "") -> None:
     ax.set_ylim(0, 1.02)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_with(path, lambda file: fig.savefig(file, format="png", dpi=120))
     plt.close(fig)
 
 
@@ -196,7 +198,7 @@ def paths_figure(path: Path, n: int = 3, starts: int = 200) -> tuple[float | Non
         ax.set_aspect("equal")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_with(path, lambda file: fig.savefig(file, format="png", dpi=120))
     plt.close(fig)
     first = picks[0]
     return (plays.capture_time[0, first[1]].item() if first else None), picks[1] is not None
@@ -236,12 +238,11 @@ def main() -> None:
             rate, time = results["capture_rate"], results["median_capture_time_s"]
         rows.append({"n": n, "cover": n * math.asin(1 / 1.4), "rate": rate, "time": time, "shadow": shadowing(n)})
     text = table(rows)
-    (args.out / "multi_pursuer.md").write_text(text + "\n")
+    write_text(args.out / "multi_pursuer.md", text + "\n")
     print(text)
-    docs = ROOT / "docs"
-    sweep_figure(rows, docs / "multi_pursuer_sweep.png", " ".join(args.overrides))
-    paths_figure(docs / "multi_pursuer_paths.png")
-    print(f"figures in {docs / 'multi_pursuer_sweep.png'} and {docs / 'multi_pursuer_paths.png'}")
+    sweep_figure(rows, args.out / "multi_pursuer_sweep.png", " ".join(args.overrides))
+    paths_figure(args.out / "multi_pursuer_paths.png")
+    print(f"figures in {args.out / 'multi_pursuer_sweep.png'} and {args.out / 'multi_pursuer_paths.png'}")
 
 
 if __name__ == "__main__":
