@@ -1,7 +1,7 @@
 """Compiled training speed of ``game=multi_pursuer`` per pursuer-step, against the two-car game with the same method.
 
     python benchmarks/bench_multi.py                          # n = 4, 16 learners: two-car, stacked, per role
-    python benchmarks/bench_multi.py --pursuers 4 6 --skip-per-role
+    python benchmarks/bench_multi.py --pursuers 4 6 --skip-per-role --frames line_of_sight absolute
     python benchmarks/run.py --only multi                     # the same, as a section of the benchmarks
 
 Each configuration trains in a fresh process with empty compile caches (torch's and the engine's packages), one
@@ -10,8 +10,9 @@ time afterwards.  A multi-pursuer learner-step moves ``n`` pursuers, each its ow
 are learner-steps × ``n``; the two-car game's learner-step is one learning pursuer's (case 1, FACL).  "stacked" is
 the tick as the trainer builds it (the ``n`` pursuers in one ``act`` and one ``learn`` over ``n · L`` lanes:
 :class:`~fuzzytorch.training.tick.Tick`); "per role" the same tick with ``stack=False`` (one ``act`` and ``learn``
-per pursuer, as before the stacking).  The multi-pursuer game runs in the line-of-sight frame with 3·7 sets (the
-README's configuration that meets the capture target).
+per pursuer, as before the stacking; both are compiled under one key, so each runs on caches of its own).  The
+multi-pursuer game runs in the line-of-sight frame with 3·7 sets (21 rules: the README's configuration that meets
+the capture target) or, ``--frames absolute``, the definition's frame with its 3·3·7 sets (63 rules).
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-MULTI = ("game=multi_pursuer", "game.frame=line_of_sight", "method.n_mfs=[3,7]")
+MULTI = {"line_of_sight": ("game=multi_pursuer", "game.frame=line_of_sight", "method.n_mfs=[3,7]"),
+         "absolute": ("game=multi_pursuer", "game.frame=absolute")}  # (the tuning's 3·3·7 sets)
 
 _PROBE = """
 import functools, json, sys
@@ -52,17 +54,19 @@ def measure(overrides: list[str], learners: int, seconds: float, stack: bool = T
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def rows(pursuers: list[int], learners: int, seconds: float, per_role: bool, yardstick: float) -> list[str]:
-    """The lines of the table: the two-car game, then each ``n`` stacked (and per role), each beside the yardstick."""
+def rows(pursuers: list[int], learners: int, seconds: float, per_role: bool, yardstick: float,
+         frames: tuple[str, ...] = ("line_of_sight",)) -> list[str]:
+    """The lines of the table: the two-car game, then each frame and ``n`` stacked (and per role), each beside the
+    yardstick."""
     two = measure(["game=case1"], learners, seconds)
     lines = [f"  two-car game (case 1) FACL  L={learners:<3} {two['steps_per_s']:10,.0f} learner-steps/s "
              f"({two['steps_per_s'] / yardstick:5.2f}× numpy); first call (compile, cold) {two['compile_s']:6.1f} s"]
     print(lines[-1], flush=True)
-    for n in pursuers:
+    for frame, n in ((frame, n) for frame in frames for n in pursuers):
         for stack in (True, False) if per_role else (True,):
-            r = measure([*MULTI, f"game.pursuers={n}"], learners, seconds, stack)
+            r = measure([*MULTI[frame], f"game.pursuers={n}"], learners, seconds, stack)
             pursuer_steps = r["steps_per_s"] * n
-            lines.append(f"  multi_pursuer n={n} {'stacked ' if stack else 'per role'} L={learners:<3} "
+            lines.append(f"  multi_pursuer {frame:<13} n={n} {'stacked ' if stack else 'per role'} L={learners:<3} "
                          f"{r['steps_per_s']:10,.0f} learner-steps/s = {pursuer_steps:10,.0f} pursuer-steps/s "
                          f"({pursuer_steps / two['steps_per_s']:4.2f}× the two-car game, "
                          f"{pursuer_steps / yardstick:5.2f}× numpy); first call (compile, cold) "
@@ -77,6 +81,7 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pursuers", nargs="+", type=int, default=[4])
+    parser.add_argument("--frames", nargs="+", choices=list(MULTI), default=["line_of_sight"])
     parser.add_argument("--learners", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=4.5, help="CPU seconds of timed windows per configuration")
     parser.add_argument("--skip-per-role", action="store_true", help="only the stacked tick (the per-role compile "
@@ -86,7 +91,7 @@ def main() -> None:
         parser.error("--pursuers and --learners must be >= 1 and --seconds > 0")
     yardstick = run.yardstick_rate()
     print(f"numpy yardstick (benchmarks/numpy_qlfis.py, one learner): {yardstick:,.0f} learner-steps/s", flush=True)
-    rows(args.pursuers, args.learners, args.seconds, not args.skip_per_role, yardstick)
+    rows(args.pursuers, args.learners, args.seconds, not args.skip_per_role, yardstick, tuple(args.frames))
 
 
 if __name__ == "__main__":

@@ -22,8 +22,9 @@ Sections (``--only``):
 - ``classic``: Gymnasium's classic control in torch: a random policy's env-steps/s at 4096 envs (eager and
   compiled), where an eager Pendulum tick goes at 1024 learners (3, 5, 7 sets per input), and training on
   ``game=pendulum`` (its default method) against ``qlfis_robust`` on the two-car game at 1024 learners.
-- ``multi``: ``game=multi_pursuer`` compiled at n = 4, 16 learners, in pursuer-steps/s (learner-steps/s × n), the
-  pursuers stacked in one agent's call and played role by role, against the two-car game with the same method
+- ``multi``: ``game=multi_pursuer`` compiled at n = 4, 16 learners, in pursuer-steps/s (learner-steps/s × n), in
+  the line-of-sight frame (21 rules) and the definition's (63 rules), the pursuers stacked in one agent's call and
+  played role by role, against the two-car game with the same method
   (FACL) at the same learner count, each from empty compile caches with its compile's wall time
   (``benchmarks/bench_multi.py``).
 - ``scaling``: µs per learner-step against learners, rules (3, 5, 7 sets per input) and episode length; the plot
@@ -415,7 +416,7 @@ def section_multi(args: argparse.Namespace, cache: dict) -> None:
     cache["yardstick"] = yardstick
     print(f"\n## The multi-pursuer game compiled, per pursuer-step (FACL, 16 learners, 1 thread, CPU time; numpy "
           f"yardstick {yardstick:,.0f} learner-steps/s)", flush=True)
-    rows([4], 16, args.seconds, True, yardstick)
+    rows([4], 16, args.seconds, True, yardstick, ("line_of_sight", "absolute"))
 
 
 SECTIONS = {"ticks": section_ticks, "compile": section_compile, "single": section_single,

@@ -2,12 +2,13 @@
 trainer: ``n`` pursuer roles that learn, each its own learner (its own actor and critic, the learner dim as every
 agent's), against the fleeing evader; scored by capture.
 
-The trainer builds one agent per role, so ``n`` pursuers are ``n`` agents stepped in the one compiled tick
-(:class:`~fuzzytorch.training.tick.Tick` runs every role's ``act`` and ``learn``): no change to the trainer or the
-engine.  The periodic evaluation keeps each pursuer's best controller by its greedy return with the other
-pursuers classical (:class:`~fuzzytorch.training.scoring.ReturnScoring`); ``results.json`` has the capture rate
-and median capture time over ``game.eval_starts`` fixed starts of the classical pursuers and of the learned ones
-(all ``n`` learned pursuers of a learner together).
+The trainer builds one agent per role, so ``n`` pursuers are ``n`` agents, each its own learner; the game names the
+pursuers a role group, so the tick plays them stacked, one ``act`` and one ``learn`` over ``n · L`` lanes
+(:class:`~fuzzytorch.training.tick.Tick`, :meth:`~fuzzytorch.agents.base.Agent.stacked`), each lane its pursuer's
+own state and random stream.  The periodic evaluation keeps each pursuer's best controller by its greedy return with
+the other pursuers classical (:class:`~fuzzytorch.training.scoring.ReturnScoring`); ``results.json`` has the
+capture rate and median capture time over ``game.eval_starts`` fixed starts of the classical pursuers and of the
+learned ones (all ``n`` learned pursuers of a learner together).
 """
 
 from __future__ import annotations
