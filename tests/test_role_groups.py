@@ -52,9 +52,12 @@ def test_the_pursuers_are_one_unit_of_the_tick_and_the_evader_its_own():
     assert [group for group, _ in Tick(t.game, t.agents, stack=False).units] == [(role,) for role in t.roles]
 
 
-def test_stacked_ticks_play_the_per_role_ticks_numbers_bit_for_bit():
-    """30 eager ticks of three learners (one inactive), n = 4: every leaf of the state and every mask the same."""
-    t = trainer("game.pursuers=4", "learners=3", "train.compile=false")
+@pytest.mark.parametrize("method", [[], ["method=rgfacl"], ["method=qlfis", "method.n_mfs=3"]])
+def test_stacked_ticks_play_the_per_role_ticks_numbers_bit_for_bit(method):
+    """30 eager ticks of three learners (one inactive), n = 4, for every method the game takes: every leaf of the
+    state and every mask the same."""
+    t = trainer("game.pursuers=4", "learners=3", "train.compile=false", *method)
+    assert len(t.tick_function.units) == 2
     stacked, per_role = t.tick_function, Tick(t.game, t.agents, return_role=t.return_role, stack=False)
     s, active = t.tick_state(), torch.tensor([True, False, True])
     for _ in range(30):
