@@ -54,13 +54,33 @@ def measure(overrides: list[str], learners: int, seconds: float, stack: bool = T
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def tick_ops(overrides: list[str], learners: int, stack: bool = True) -> int:
+    """The operations one tick of FACL with ``overrides`` traces to (``make_fx``'s call nodes): the graph the engine
+    compiles, once per tick of its loop."""
+    import torch
+    from torch.fx.experimental.proxy_tensor import make_fx
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import run
+
+    from fuzzytorch.training.loop import Trainer
+    from fuzzytorch.training.tick import Tick
+
+    trainer = Trainer(run.compose(["method=facl", f"learners={learners}", "eval.every=0", "train.progress=false",
+                                   "train.compile=false", *overrides]))
+    tick = Tick(trainer.game, trainer.agents, return_role=trainer.return_role, stack=stack)
+    graph = make_fx(tick)(trainer.tick_state(), torch.ones(learners, dtype=torch.bool))
+    return sum(1 for node in graph.graph.nodes if node.op == "call_function")
+
+
 def rows(pursuers: list[int], learners: int, seconds: float, per_role: bool, yardstick: float,
          frames: tuple[str, ...] = ("line_of_sight",)) -> list[str]:
     """The lines of the table: the two-car game, then each frame and ``n`` stacked (and per role), each beside the
     yardstick."""
     two = measure(["game=case1"], learners, seconds)
     lines = [f"  two-car game (case 1) FACL  L={learners:<3} {two['steps_per_s']:10,.0f} learner-steps/s "
-             f"({two['steps_per_s'] / yardstick:5.2f}× numpy); first call (compile, cold) {two['compile_s']:6.1f} s"]
+             f"({two['steps_per_s'] / yardstick:5.2f}× numpy); first call (compile, cold) {two['compile_s']:6.1f} s; "
+             f"a tick traces to {tick_ops(['game=case1'], learners)} ops"]
     print(lines[-1], flush=True)
     for frame, n in ((frame, n) for frame in frames for n in pursuers):
         for stack in (True, False) if per_role else (True,):
@@ -70,7 +90,8 @@ def rows(pursuers: list[int], learners: int, seconds: float, per_role: bool, yar
                          f"{r['steps_per_s']:10,.0f} learner-steps/s = {pursuer_steps:10,.0f} pursuer-steps/s "
                          f"({pursuer_steps / two['steps_per_s']:4.2f}× the two-car game, "
                          f"{pursuer_steps / yardstick:5.2f}× numpy); first call (compile, cold) "
-                         f"{r['compile_s']:6.1f} s")
+                         f"{r['compile_s']:6.1f} s; a tick traces to "
+                         f"{tick_ops([*MULTI[frame], f'game.pursuers={n}'], learners, stack)} ops")
             print(lines[-1], flush=True)
     return lines
 
