@@ -87,7 +87,7 @@ def test_classical_pursuers_are_not_stacked():
 def test_a_compiled_stacked_batch_is_its_single_runs_and_the_eager_ticks():
     """n = 3, 17 learners on 32 lanes (96 pursuer lanes): learners 0 and 16 are their single compiled runs bit for
     bit, and the batch plays what the eager stacked engine plays, to float rounding."""
-    short = ["game.pursuers=3", "train.episodes=3"]
+    short = ["game.pursuers=3", "train.episodes=3", "train.compile=true"]
     batch = trainer(*short, "learners=17", "seed=0")
     batch.train()
     assert batch.engine.compiled and batch.engine.lanes == 32
@@ -97,7 +97,7 @@ def test_a_compiled_stacked_batch_is_its_single_runs_and_the_eager_ticks():
         single = trainer(*short, "learners=1", f"seed={k}")
         single.train()
         assert_same_learner(batch, k, single)
-    eager = trainer(*short, "learners=17", "seed=0", "train.compile=false")
+    eager = trainer(*short[:2], "learners=17", "seed=0", "train.compile=false")
     eager.train()
     for role in batch.learning:
         for name, value in eager.agents[role].state().items():

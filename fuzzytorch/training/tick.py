@@ -129,7 +129,16 @@ class Tick:
 
 def _cat(values: Mapping[str, Tensor], group: tuple[str, ...]) -> Tensor:
     """The group's tensors concatenated along the learner dim (one role's as it is)."""
-    return values[group[0]] if len(group) == 1 else torch.cat([values[role] for role in group])
+    return values[group[0]] if len(group) == 1 else _lanes([values[role] for role in group])
+
+
+def _lanes(tensors: list[Tensor]) -> Tensor:
+    """``torch.cat(tensors)`` along the learner dim, laid out with the lanes innermost in memory (a view of a
+    ``(…, n · L)`` tensor), as the engine packs every leaf: compiled, the agent's loops over a stacked ``(n · L, R)``
+    tensor then vectorise over the lanes rather than over its ``R`` rules."""
+    if tensors[0].dim() == 1:
+        return torch.cat(tensors)
+    return torch.cat([t.movedim(0, -1) for t in tensors], -1).movedim(-1, 0)
 
 
 def _repeat(x: Tensor, n: int) -> Tensor:
@@ -141,7 +150,7 @@ def _joined(states: Mapping[str, State], group: tuple[str, ...]) -> State:
     """The group's agent states, entry by entry concatenated along the learner dim."""
     if len(group) == 1:
         return states[group[0]]
-    return {name: torch.cat([states[role][name] for role in group]) for name in states[group[0]]}
+    return {name: _lanes([states[role][name] for role in group]) for name in states[group[0]]}
 
 
 def _split(value: Any, group: tuple[str, ...]) -> dict[str, Any]:
