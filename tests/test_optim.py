@@ -70,6 +70,26 @@ def test_inactive_learners_keep_traces_and_parameters():
     torch.testing.assert_close(opt.eligibility(phi), torch.tensor([[2.0, 2.0], [1.0, 1.0]]))
 
 
+def test_a_masked_step_is_the_equations_bit_for_bit():
+    """td_lambda with ``active``: the moving learners get e = decay e + g and phi + lr td e exactly (the same
+    operations in the same order), the others keep both; a trace that went NaN on a frozen learner stays its own."""
+    from fuzzytorch.optim import td_lambda
+
+    g = torch.Generator().manual_seed(0)
+    p, e, grad = (torch.randn(5, 3, 4, generator=g, dtype=torch.float64) for _ in range(3))
+    e[3, 0, 0] = float("nan")
+    lr, td = torch.rand(5, generator=g, dtype=torch.float64), torch.randn(5, generator=g, dtype=torch.float64)
+    active = torch.tensor([True, False, True, False, True])
+    params, traces = td_lambda({"w": p}, {"w": grad}, td, lr, 0.855, traces={"w": e}, active=active)
+    trace = e * 0.855 + grad
+    step = p + lr.view(5, 1, 1) * td.view(5, 1, 1) * trace
+    keep = active.view(5, 1, 1)
+    assert torch.equal(params["w"], torch.where(keep, step, p))
+    assert torch.equal(traces["w"][~active].nan_to_num(), e[~active].nan_to_num())  # NaN kept where it was
+    assert bool(traces["w"][3, 0, 0].isnan())
+    assert torch.equal(traces["w"][active], trace[active]) and torch.equal(params["w"][~active], p[~active])
+
+
 def test_state_dict_round_trip_resumes_identically():
     torch.manual_seed(0)
     a = torch.randn(2, 3, dtype=torch.float64, requires_grad=True)

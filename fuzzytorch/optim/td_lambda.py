@@ -63,17 +63,19 @@ def td_lambda(params: Mapping[str, Tensor], grads: Mapping[str, Tensor], td_erro
     new_params, new_traces = dict(params), (dict(traces) if traces is not None else None)
     for name, grad in grads.items():
         p = params[name]
+        keep = None if active is None else _per_learner(active, p, "active")
         trace = grad if traces is None else traces[name] * decay + grad  # eq. (6)
+        if traces is not None and keep is not None:
+            # the new trace, kept where a learner does not move; the step reads it (where a learner moves, it is
+            # the trace above): compiled, the trace and the parameter are then written in one pass over them, with
+            # no copy of the unmasked trace in between (at 1024 learners, Dai's critic: 12 % a tick)
+            trace = torch.where(keep, trace, traces[name])
         rate = _per_learner(torch.as_tensor(lr, dtype=p.dtype, device=p.device), p, "lr")
         update = rate * _per_learner(torch.as_tensor(td_error, dtype=p.dtype, device=p.device), p, "td_error") * trace
         # eqs. (7), (30), (31)
-        if active is None:
-            new_params[name] = p + update
-        else:
-            keep = _per_learner(active, p, "active")
-            new_params[name] = torch.where(keep, p + update, p)
+        new_params[name] = p + update if keep is None else torch.where(keep, p + update, p)
         if new_traces is not None:
-            new_traces[name] = trace if active is None else torch.where(keep, trace, traces[name])
+            new_traces[name] = trace
     return new_params, new_traces
 
 
