@@ -1,7 +1,6 @@
 """TDLambda: eligibility traces (eq. (6)) and updates (eqs. (7), (30), (31)) against hand-computed numbers."""
 
 import copy
-import math
 
 import pytest
 import torch
@@ -71,15 +70,12 @@ def test_inactive_learners_keep_traces_and_parameters():
     torch.testing.assert_close(opt.eligibility(phi), torch.tensor([[2.0, 2.0], [1.0, 1.0]]))
 
 
-@pytest.mark.parametrize("shape", [(3, 4), (8, 9)])  # below and above FUSED_STEP values a learner
+@pytest.mark.parametrize("shape", [(3, 4), (21, 7)])  # a small critic's parameter, Dai's hidden layer
 def test_a_masked_step_is_the_equations_bit_for_bit(shape):
     """td_lambda with ``active``: the moving learners get e = decay e + g and phi + lr td e exactly (the same
-    operations in the same order, whichever of its two forms), the others keep both; a trace that went NaN on a
-    frozen learner stays its own."""
+    operations in the same order), the others keep both; a trace that went NaN on a frozen learner stays its own."""
     from fuzzytorch.optim import td_lambda
-    from fuzzytorch.optim.td_lambda import FUSED_STEP
 
-    assert (math.prod(shape) >= FUSED_STEP) == (shape == (8, 9))
     g = torch.Generator().manual_seed(0)
     p, e, grad = (torch.randn(5, *shape, generator=g, dtype=torch.float64) for _ in range(3))
     e[3, 0, 0] = float("nan")

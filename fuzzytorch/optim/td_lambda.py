@@ -14,10 +14,6 @@ import torch
 from torch import Tensor, nn
 from torch.optim import Optimizer
 
-# The values a learner from which td_lambda's step reads the masked new trace (see td_lambda): measured, not tuned
-# to a table (Dai's critic 147 and 21 values a parameter, QLFIS's 27 at most).
-FUSED_STEP = 64
-
 
 def _validate(lr: float | Tensor, gamma: float, lam: float) -> None:
     lr_ok = bool((torch.as_tensor(lr) >= 0).all()) if torch.is_tensor(lr) else lr >= 0
@@ -67,22 +63,17 @@ def td_lambda(params: Mapping[str, Tensor], grads: Mapping[str, Tensor], td_erro
     new_params, new_traces = dict(params), (dict(traces) if traces is not None else None)
     for name, grad in grads.items():
         p = params[name]
-        keep = None if active is None else _per_learner(active, p, "active")
         trace = grad if traces is None else traces[name] * decay + grad  # eq. (6)
-        # A large parameter (FUSED_STEP values a learner or more): the step reads the new trace as kept where a
-        # learner does not move (where it moves, the trace above: the same numbers bit for bit), so that compiled
-        # the trace and the parameter are written in one pass with no copy of the unmasked trace between them
-        # (Dai's 147-value hidden layer at 1024 learners: 11-12 % of a tick faster).  A small one keeps the step on
-        # the unmasked trace: QLFIS's 27-value critic ticked 7-17 % slower the other way (docs/performance.md).
-        fused = traces is not None and keep is not None and p.dim() > 0 and p[0].numel() >= FUSED_STEP
-        if fused:
-            trace = torch.where(keep, trace, traces[name])
         rate = _per_learner(torch.as_tensor(lr, dtype=p.dtype, device=p.device), p, "lr")
         update = rate * _per_learner(torch.as_tensor(td_error, dtype=p.dtype, device=p.device), p, "td_error") * trace
         # eqs. (7), (30), (31)
-        new_params[name] = p + update if keep is None else torch.where(keep, p + update, p)
+        if active is None:
+            new_params[name] = p + update
+        else:
+            keep = _per_learner(active, p, "active")
+            new_params[name] = torch.where(keep, p + update, p)
         if new_traces is not None:
-            new_traces[name] = trace if fused or keep is None else torch.where(keep, trace, traces[name])
+            new_traces[name] = trace if active is None else torch.where(keep, trace, traces[name])
     return new_params, new_traces
 
 
