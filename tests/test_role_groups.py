@@ -52,6 +52,18 @@ def test_the_pursuers_are_one_unit_of_the_tick_and_the_evader_its_own():
     assert [group for group, _ in Tick(t.game, t.agents, stack=False).units] == [(role,) for role in t.roles]
 
 
+def test_a_stacked_and_a_per_role_tick_never_share_a_compiled_chunk():
+    """The engine's share key (its in-process chunk and its package's cache key) names which roles one call
+    serves, so a per-role tick of the same configuration never calls the stacked tick's chunk."""
+    from fuzzytorch.training.engine import Engine
+
+    t = trainer("game.pursuers=2", "learners=2", "train.compile=false")
+    per_role = Tick(t.game, t.agents, return_role=t.return_role, stack=False)
+    stacked, alone = (Engine(tick, 2, compile=False, share="same settings") for tick in (t.tick_function, per_role))
+    assert stacked.share != alone.share
+    assert stacked.share[-1] == (("pursuer_0", "pursuer_1"), ("evader",))
+
+
 @pytest.mark.parametrize("method", [[], ["method=rgfacl"], ["method=qlfis", "method.n_mfs=3"]])
 def test_stacked_ticks_play_the_per_role_ticks_numbers_bit_for_bit(method):
     """30 eager ticks of three learners (one inactive), n = 4, for every method the game takes: every leaf of the

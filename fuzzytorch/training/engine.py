@@ -224,7 +224,8 @@ class Engine:
         self.chunk = chunk
         self.compiled = bool(compile)
         self.lanes = padded_lanes(learners) if lanes_tick is not None else learners
-        self.share = None if share is None else (share, chunk, self.lanes)
+        units = tuple(roles for roles, _ in getattr(tick, "units", ()))  # which roles one call serves (stacked)
+        self.share = None if share is None else (share, chunk, self.lanes, units)
         self._lanes_tick = tick if self.lanes == learners else None
         self._make_lanes_tick = lanes_tick
         self.compile_seconds = 0.0
