@@ -57,6 +57,18 @@ def read_results(out: Path) -> dict:
 
 
 @pytest.fixture
+def one_thread():
+    """Tiny tensors: a second thread only adds synchronisation (and, on a busy machine, a lot of it).  A test
+    module takes it with ``pytestmark = pytest.mark.usefixtures("one_thread")``."""
+    import torch  # not at the top: the cache variable above is set before torch is first imported
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture
 def small_overrides() -> list[str]:
     """A fast game (at most 150 steps) so that short runs stay short."""
     return ["game.max_steps=150", "train.progress=false"]

@@ -41,13 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_STEPS, TICKS, CAPTURE_RADIUS, START_EXTENT = 75, 16, 0.5, 2.0
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny tensors: a second thread only adds synchronisation (and, on a busy machine, a lot of it)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 # ---------------------------------------------------------------------------------------------- a user's agent

@@ -24,12 +24,7 @@ ALPHA, BETA = 0.1 - 0.09 * 1 / 10, 0.01 - 0.009 * 1 / 10  # eqs. (38), (39) in e
 TABLE_II = paper.CAPTURE_TIMES[1]["classical"]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 # ---------------------------------------------------------------------------------------------- by hand

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from fuzzytorch.training import Trainer
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
@@ -18,12 +17,7 @@ from numpy_qlfis import NumpyQLFIS
 MAX_STEPS, TICKS = 100, 350  # three and a half episodes: resets, schedules and trace resets are exercised
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def library_after(case: int, ticks: int) -> Trainer:

@@ -19,12 +19,7 @@ MULTI = ["game=multi_pursuer", "game.frame=line_of_sight", "method.n_mfs=[3,7]",
          "train.progress=false"]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def trainer(*overrides: str) -> Trainer:
