@@ -22,6 +22,16 @@ MULTI = ["game=multi_pursuer", "game.frame=line_of_sight", "method.n_mfs=[3,7]",
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 
+class Grouped:
+    """A game with other role groups."""
+
+    def __init__(self, game, groups):
+        self.game, self.role_groups = game, groups
+
+    def __getattr__(self, name):
+        return getattr(self.game, name)
+
+
 def trainer(*overrides: str) -> Trainer:
     return Trainer(to_config(compose([*MULTI, *overrides])))
 
@@ -47,9 +57,9 @@ def test_the_pursuers_are_one_unit_of_the_tick_and_the_evader_its_own():
     assert [group for group, _ in Tick(t.game, t.agents, stack=False).units] == [(role,) for role in t.roles]
 
 
-def test_a_stacked_and_a_per_role_tick_never_share_a_compiled_chunk():
-    """The engine's share key (its in-process chunk and its package's cache key) names which roles one call
-    serves, so a per-role tick of the same configuration never calls the stacked tick's chunk."""
+def test_the_engines_share_key_names_which_roles_one_call_serves():
+    """The share key (what the process's chunks are looked up by, and the package cache's key is made from)
+    names the tick's units, so a per-role tick of the same configuration differs from the stacked one."""
     from fuzzytorch.training.engine import Engine
 
     t = trainer("game.pursuers=2", "learners=2", "train.compile=false")
@@ -57,6 +67,29 @@ def test_a_stacked_and_a_per_role_tick_never_share_a_compiled_chunk():
     stacked, alone = (Engine(tick, 2, compile=False, share="same settings") for tick in (t.tick_function, per_role))
     assert stacked.share != alone.share
     assert stacked.share[-1] == (("pursuer_0", "pursuer_1"), ("evader",))
+
+
+def test_a_group_in_another_order_than_the_roles_returns_the_states_in_the_games_order():
+    """The packed carry pairs the tick's output with its input by structure: a group ordered unlike the roles
+    must not hand pursuer 0's state back in pursuer 1's place."""
+    t = trainer("game.pursuers=2", "learners=2", "train.compile=false")
+    game = Grouped(t.game, (("pursuer_1", "pursuer_0"),))
+    tick = Tick(game, t.agents, return_role=t.return_role)
+    assert tick.units[0][0] == ("pursuer_1", "pursuer_0")
+    per_role = Tick(game, t.agents, return_role=t.return_role, stack=False)
+    a, b = tick(t.tick_state(), torch.tensor([True, True])), per_role(t.tick_state(), torch.tensor([True, True]))
+    assert list(a.state.agents) == list(game.roles)
+    assert tree_flatten(a)[1] == tree_flatten(b)[1]
+    for x, y in zip(tree_flatten(a)[0], tree_flatten(b)[0], strict=True):
+        assert torch.equal(x, y)
+
+
+@pytest.mark.parametrize("groups", [(("pursuer_0", "pursuer_1"), ("pursuer_1",)), (("pursuer_0", "pursuer_9"),)])
+def test_role_groups_that_overlap_or_name_no_role_are_refused(groups):
+    t = trainer("game.pursuers=2", "learners=2", "train.compile=false")
+    game = Grouped(t.game, groups)
+    with pytest.raises(ValueError, match="role_groups must name roles of the game"):
+        Tick(game, t.agents)
 
 
 @pytest.mark.parametrize("method", [[], ["method=rgfacl"], ["method=qlfis", "method.n_mfs=3"]])

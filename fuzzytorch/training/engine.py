@@ -126,7 +126,10 @@ class Packer:
         self.rows = rows
 
     def pack(self, tree: object) -> tuple[Tensor, ...]:
-        leaves = tree_flatten(tree)[0]
+        leaves, spec = tree_flatten(tree)
+        if spec != self.spec:  # (at trace time: free) a tick must return its state's structure, in its order
+            raise ValueError(f"the tick returned a state of another structure than it was given: {spec} "
+                             f"against {self.spec}")
         parts: list[list[Tensor]] = [[] for _ in self.dtypes]
         for leaf, spec in zip(leaves, self.leaves, strict=True):
             if spec.group < 0:

@@ -80,8 +80,13 @@ class Tick:
     units: tuple[tuple[tuple[str, ...], Agent], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        groups, roles = tuple(getattr(self.game, "role_groups", ())), self.game.roles
+        named = [role for group in groups for role in group]
+        if len(set(named)) != len(named) or not set(named) <= set(roles):
+            raise ValueError(f"role_groups must name roles of the game {list(roles)}, each in one group at most; "
+                             f"got {[list(group) for group in groups]}")
         units, stacked = [], set()
-        for group in getattr(self.game, "role_groups", ()) if self.stack else ():
+        for group in groups if self.stack else ():
             members = [self.agents[role] for role in group]
             shell = members[0].stacked(members) if len(group) > 1 else None
             if shell is not None:
@@ -111,6 +116,7 @@ class Tick:
             state, td_error = agent.learn(_joined(s.agents, group), transition)
             agents.update(_split(state, group))
             td_errors.update(_split(td_error, group))
+        agents = {role: agents[role] for role in roles}  # the game's order, whatever the units' (the packed layout)
         td = torch.zeros_like(s.episode_return)
         for role in roles:  # (in the roles' order, stacked or not)
             td = td + td_errors[role].abs()
