@@ -49,6 +49,18 @@ def check_mirror(method: object, game: str, mirrored: bool) -> None:
                          f"use method.symmetry=none")
 
 
+def check_input_names(method: object, game: str, known: dict[str, tuple[str, ...]]) -> None:
+    """Refuses (``ValueError``) ``method.inputs`` or ``method.ranges`` that name an input some learning role lacks
+    (``known``: role -> the inputs it may see, :func:`~fuzzytorch.agents.inputs.input_names`), at composition rather
+    than when the agent is built."""
+    named = list(getattr(method, "inputs", None) or []) + list(getattr(method, "ranges", None) or {})
+    for role, names in known.items() if named else ():
+        unknown = [name for name in named if name not in names]
+        if unknown:
+            raise ValueError(f"method.inputs and method.ranges name inputs of {list(names)} ({role} of "
+                             f"game={game}), got {unknown}")
+
+
 def check_set_counts(method: object, game: str, inputs: dict[str, tuple[str, ...]], context: str | None = None
                      ) -> None:
     """Refuses (``ValueError``) ``method.n_mfs`` given as a list whose length is not the number of inputs of every

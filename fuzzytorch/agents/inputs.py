@@ -86,6 +86,11 @@ class FuzzyInputs:
         return obs[..., list(self.index)]
 
 
+def input_names(space) -> tuple[str, ...]:
+    """The inputs a fuzzy agent may see on the observation ``space``: its observations, then its angles."""
+    return (*space.names, *(angle[0] for angle in getattr(space, "angles", ())))
+
+
 def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int | Sequence[int] = 3, overlap: float = 0.75,
                  ranges: Mapping[str, Sequence[float]] | None = None,
                  mirrored: Sequence[bool] | None = None) -> FuzzyInputs:
@@ -107,7 +112,7 @@ def fuzzy_inputs(space, names: Sequence[str] | None = None, n_mfs: int | Sequenc
             not one per name.
     """
     angles = {name: (sin, cos) for name, sin, cos in getattr(space, "angles", ())}
-    known = (*space.names, *angles)
+    known = input_names(space)
     names = tuple(space.names if names is None else names)
     spans = dict(zip(space.names, space.ranges(), strict=True)) if names else {}
     spans.update({name: (-math.pi, math.pi) for name in angles})

@@ -13,9 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from fuzzytorch._checks import check_mirror, check_range, check_set_counts
+from fuzzytorch._checks import check_input_names, check_mirror, check_range, check_set_counts
+from fuzzytorch.agents.inputs import input_names
 from fuzzytorch.games import classical_policies
-from fuzzytorch.games.two_cars import TwoCarGame
+from fuzzytorch.games.two_cars import NAMES, TwoCarGame
 from fuzzytorch.training.multi_pursuer import MultiPursuerGameConfig
 
 
@@ -55,6 +56,7 @@ class TwoCarHooks:
 
         limit = self.build().max_steer("pursuer")
         check_action_space(method.name, self.name, Box(("steer",), (-limit,), (limit,)), two_cars=True)
+        check_input_names(method, self.name, {role: NAMES for role in self.learning_roles})
         check_set_counts(method, self.name, {role: ("delta", "delta_dot", "D") if role in self.distance_input
                                              else ("delta", "delta_dot") for role in self.learning_roles})
 
@@ -104,18 +106,10 @@ class _ReturnGame:
         check_action_space(method.name, self.name, self.action_space_probe())
         check_mirror(method, self.name, self.has_mirror())
         game = self.protocol_game(None, None)
+        check_input_names(method, self.name, {role: input_names(game.observation_space(role)) for role in game.roles})
         check_set_counts(method, self.name, {role: tuple(game.agent_inputs(role) if hasattr(game, "agent_inputs")
                                                          else game.observation_space(role).names)
                                              for role in game.roles})
-        named = list(getattr(method, "inputs", None) or []) + list(getattr(method, "ranges", None) or {})
-        if named:  # names the space lacks: refused here, not when the agent is built
-            for role in game.roles:
-                space = game.observation_space(role)
-                known = [*space.names, *(angle[0] for angle in getattr(space, "angles", ()))]
-                unknown = [name for name in named if name not in known]
-                if unknown:
-                    raise ValueError(f"method.inputs and method.ranges name inputs of {known} ({role} of "
-                                     f"game={self.name}), got {unknown}")
 
     def action_space_probe(self) -> Any:
         game = self.protocol_game(None, None)

@@ -21,7 +21,8 @@ import numpy as np
 import torch
 
 from fuzzytorch import rng
-from fuzzytorch._checks import check_mirror, check_range, check_set_counts
+from fuzzytorch._checks import check_input_names, check_mirror, check_range, check_set_counts
+from fuzzytorch.agents.inputs import input_names
 from fuzzytorch.games.multi_pursuer import MultiPursuerGame, play, plays
 
 
@@ -73,6 +74,7 @@ class MultiPursuerGameConfig:
             raise ValueError(f"game=multi_pursuer takes method=classical or one of {able}, got {method.name}")
         game = self.protocol_game(None, None)
         check_mirror(method, self.name, hasattr(game, "mirrored"))
+        check_input_names(method, self.name, {"pursuer_0": input_names(game.observation_space("pursuer_0"))})
         # one count per input, in the order of the inputs (every pursuer sees the same ones)
         check_set_counts(method, self.name, {"pursuer_0": game.observation_space("pursuer_0").names},
                          f"game.frame={self.frame}")
