@@ -66,7 +66,7 @@ def test_the_angles_sets_span_minus_pi_to_pi_and_are_mirrored_as_its_sine():
 
 
 @pytest.mark.parametrize(("n_mfs", "rules"), [("3", 9), ("[5,3]", 15)])
-def test_qlfis_robust_on_theta_is_odd_in_gymnasiums_observations(n_mfs, rules):
+def test_qlfis_robust_on_theta_made_odd_by_the_mirror_projection_is_odd_in_gymnasiums_observations(n_mfs, rules):
     """``qlfis_robust`` on (θ, θ̇): actor and state critic of ``rules`` rules (one count per input allowed for a
     state critic); its actor made odd by the mirror projection (per-input counts too) is odd in the observations
     it is fed, u(cos θ, −sin θ, −θ̇) = −u(cos θ, sin θ, θ̇)."""
@@ -129,14 +129,29 @@ def test_unknown_input_names_are_refused_at_composition(overrides, unknown):
         to_config(compose(["game=pendulum", *overrides]))
 
 
-@pytest.mark.parametrize("angle", [("cos_x", "sin_x", "cos_x"), ("theta", "sin_theta", "nope"), ("t", "cos_x")])
-def test_a_box_refuses_an_angle_not_made_of_its_coordinates(angle):
+@pytest.mark.parametrize(("game", "overrides", "role", "known"), [
+    ("case1", ["method=facl", "method.inputs=[foo,delta]"], "pursuer", "['delta', 'delta_dot', 'D', 'psi']"),
+    ("multi_pursuer", ["+method.ranges.zzz=[-1,1]"], "pursuer_0", None),
+    ("multi_pursuer", ["method.inputs=[zzz]"], "pursuer_0", None),
+])
+def test_unknown_input_names_are_refused_at_composition_on_every_game(game, overrides, role, known):
+    """Before the set counts are checked (a wrong name, not a wrong count, is what the message says)."""
+    message = "method.inputs and method.ranges name inputs of " + (re.escape(known) if known else r"\[.*\]")
+    with pytest.raises(ValueError, match=message + re.escape(f" ({role} of game={game}), got ['")):
+        to_config(compose([f"game={game}", *overrides]))
+
+
+@pytest.mark.parametrize("angles", [(("cos_x", "sin_x", "cos_x"),), (("theta", "sin_theta", "nope"),),
+                                    (("t", "cos_x"),), (("t", "sin_x", "sin_x"),),
+                                    (("t", "sin_x", "cos_x"), ("t", "cos_x", "sin_x"))])
+def test_a_box_refuses_an_angle_not_made_of_its_coordinates(angles):
     with pytest.raises(ValueError, match=r"Box.angles needs \(name, sine's name, cosine's name\)"):
-        Box(("cos_x", "sin_x"), (-1.0, -1.0), (1.0, 1.0), angles=(angle,))
+        Box(("cos_x", "sin_x"), (-1.0, -1.0), (1.0, 1.0), angles=angles)
 
 
-def test_the_angle_traces_into_one_compiled_graph():
-    """atan2 inside the agent's inputs compiles with the tick (fullgraph): what the engine needs."""
+def test_the_angle_traces_into_one_graph_without_a_break():
+    """atan2 inside the agent's inputs traces into one graph (dynamo's fullgraph, no inductor here): what the
+    engine's compile needs of it."""
     inputs = pendulum_inputs()
     obs = Pendulum().observe(Pendulum().reset(rng.learner_keys(0, 8), torch.zeros(8, dtype=torch.int64)))["agent"]
     compiled = torch.compile(lambda o: inputs(o) * 2.0, fullgraph=True, backend="eager")

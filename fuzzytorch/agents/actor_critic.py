@@ -223,8 +223,9 @@ def exploration_signal(error: Tensor, explored: Tensor, u: Tensor, noise_std: Te
 
 def _same_inputs(a: FuzzyInputs, b: FuzzyInputs) -> bool:
     """Whether two agents' inputs see the same observations with the same sets (what stacking needs)."""
-    return (a.names, a.index, a.mirrored, a.counts) == (b.names, b.index, b.mirrored, b.counts) and \
-        torch.equal(a.centers, b.centers) and torch.equal(a.sigmas, b.sigmas)
+    fields = ("names", "index", "mirrored", "counts", "angles")
+    return all(getattr(a, f) == getattr(b, f) for f in fields) and torch.equal(a.centers, b.centers) and \
+        torch.equal(a.sigmas, b.sigmas)
 
 
 class FuzzyActorCritic(Agent):

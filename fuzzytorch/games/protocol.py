@@ -53,9 +53,10 @@ class Box:
         if self.typical is not None and len(self.typical) != n:
             raise ValueError(f"Box.typical needs one (low, high) per name ({n}), got {len(self.typical)}")
         for angle in self.angles:
-            if len(angle) != 3 or angle[0] in self.names or any(a not in self.names for a in angle[1:]):
-                raise ValueError(f"Box.angles needs (name, sine's name, cosine's name) with a new name and two of "
-                                 f"{list(self.names)}, got {angle}")
+            if (len(angle) != 3 or angle[0] in self.names or any(a not in self.names for a in angle[1:])
+                    or angle[1] == angle[2] or [a[0] for a in self.angles].count(angle[0]) > 1):
+                raise ValueError(f"Box.angles needs (name, sine's name, cosine's name) with a new name of its own and "
+                                 f"two different names of {list(self.names)}, got {angle}")
 
     @property
     def shape(self) -> tuple[int]:
