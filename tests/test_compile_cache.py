@@ -241,6 +241,22 @@ def test_a_failed_wrapper_compile_is_raised_where_the_kernels_are_joined(monkeyp
     assert cpp_builder.CppBuilder.build is build
 
 
+def test_without_a_thread_to_be_had_the_wrapper_compiles_first_as_without_the_overlap(monkeypatch):
+    from torch._inductor import cpp_builder
+
+    built = []
+
+    def start(self):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(cpp_builder.CppBuilder, "build", lambda self: built.append(self._name))
+    monkeypatch.setattr(threading.Thread, "start", start)
+    with aot_build._wrapper_beside_kernels():
+        for name, compile_only in (("x.wrapper", True), ("x.kernel", True), ("x", False)):
+            cpp_builder.CppBuilder.build(_Builder(name, compile_only=compile_only))
+    assert built == ["x.wrapper", "x.kernel", "x"]
+
+
 def test_the_isa_probe_runs_in_its_directory_beside_the_body(tmp_path, monkeypatch):
     import functools
 

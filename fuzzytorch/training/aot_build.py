@@ -54,11 +54,20 @@ class _Chunk(torch.nn.Module):
         return self.function(*args)
 
 
+_BUILDING = threading.RLock()  # one build at a time in a process: the wrapper's overlap patches a class's method
+
+
 def export_and_compile(function: Callable[..., Output], args: Sequence[Tensor], package: Path, options: dict,
                        probes: Path | None = None) -> None:
     """``function`` exported for ``args`` and compiled by AOTInductor with ``options`` into ``package`` (a ``.pt2``
     path in a fresh private directory); ``probes``: a private directory where inductor's ISA probe keeps its
-    programs (None: the build's own temporary one)."""
+    programs (None: the build's own temporary one).  Builds of several threads run one after the other."""
+    with _BUILDING:
+        _export_and_compile(function, args, package, options, probes)
+
+
+def _export_and_compile(function: Callable[..., Output], args: Sequence[Tensor], package: Path, options: dict,
+                        probes: Path | None) -> None:
     import torch._inductor
     from torch._inductor.runtime.cache_dir_utils import temporary_cache_dir
 
@@ -85,6 +94,7 @@ def _probe_while(directory: Path) -> Iterator[None]:
     """Inductor's probe of the CPU's vector ISAs (``valid_vec_isa_list``: compiled once a process, then cached),
     run in a thread while the body runs, its programs in ``directory``.  Its answer is the one lowering would find
     (the same function, cached); a probe that fails leaves lowering to probe again (and raise) itself."""
+    import torch._inductor.codecache  # noqa: F401  (imported here, not first inside the thread beside the export)
     from torch._inductor import cpu_vec_isa
     from torch._inductor.runtime.cache_dir_utils import temporary_cache_dir
 
@@ -99,12 +109,16 @@ def _probe_while(directory: Path) -> Iterator[None]:
     # (the directory is set in the environment for the probe's threads and children; the export reads no inductor
     # cache meanwhile, and the build's own directory is set only once the probe is done)
     with temporary_cache_dir(str(directory)):
-        thread = threading.Thread(target=probe, name="fuzzytorch-isa-probe", daemon=True)
-        thread.start()
+        thread: threading.Thread | None = threading.Thread(target=probe, name="fuzzytorch-isa-probe", daemon=True)
+        try:
+            thread.start()
+        except RuntimeError:  # no thread to be had: lowering probes by itself, as without the overlap
+            thread = None
         try:
             yield
         finally:
-            thread.join()
+            if thread is not None:
+                thread.join()
 
 
 @contextlib.contextmanager
@@ -136,7 +150,11 @@ def _wrapper_beside_kernels() -> Iterator[None]:
                     errors.append(error)
 
             thread = threading.Thread(target=run, name="fuzzytorch-wrapper-compile", daemon=True)
-            thread.start()
+            try:
+                thread.start()
+            except RuntimeError:  # no thread to be had: compiled here, before the kernels, as without the overlap
+                original(self)
+                return
             pending.append((thread, errors))
             return
         if name.endswith(".kernel"):  # beside the wrapper
