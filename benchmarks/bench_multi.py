@@ -10,7 +10,8 @@ time afterwards.  A multi-pursuer learner-step moves ``n`` pursuers, each its ow
 are learner-steps × ``n``; the two-car game's learner-step is one learning pursuer's (case 1, FACL).  "stacked" is
 the tick as the trainer builds it (the ``n`` pursuers in one ``act`` and one ``learn`` over ``n · L`` lanes:
 :class:`~fuzzytorch.training.tick.Tick`); "per role" the same tick with ``stack=False`` (one ``act`` and ``learn``
-per pursuer, as before the stacking; both are compiled under one key, so each runs on caches of its own).  The
+per pursuer, as before the stacking; the engine's key names which roles a call serves, and each configuration
+runs on caches of its own anyway, so every row is a cold compile).  The
 multi-pursuer game runs in the line-of-sight frame with 3·7 sets (21 rules: the README's configuration that meets
 the capture target) or, ``--frames absolute``, the definition's frame with its 3·3·7 sets (63 rules).
 """
@@ -50,7 +51,9 @@ def measure(overrides: list[str], learners: int, seconds: float, stack: bool = T
                    OMP_NUM_THREADS="1")
         spec = json.dumps({"learners": learners, "seconds": seconds, "stack": stack, "overrides": overrides})
         out = subprocess.run([sys.executable, "-c", _PROBE, str(ROOT), spec], capture_output=True, text=True,
-                             env=env, check=True)
+                             env=env)
+    if out.returncode:  # the child's traceback, not only its exit status
+        raise RuntimeError(f"the measurement of {overrides} (stack={stack}) failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

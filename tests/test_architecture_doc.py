@@ -1,11 +1,15 @@
-"""docs/architecture.md names what exists: every path, every module of the package, and each equation's function."""
+"""docs/architecture.md names what exists (every path, every module of the package, each equation's function), and
+the layering it states holds where a test can see it (the engine and the tick know the protocol only)."""
 
 from __future__ import annotations
 
+import ast
 import importlib
 import re
 
 from conftest import ROOT
+
+from fuzzytorch.agents import METHODS
 
 DOC = (ROOT / "docs" / "architecture.md").read_text()
 PATH = re.compile(r"`((?:fuzzytorch|tests|benchmarks|conf|docs|scripts)/[\w/.]*|train\.py)`")
@@ -47,3 +51,21 @@ def test_each_equation_row_names_functions_that_exist_where_it_says():
                     obj = getattr(obj, part, None)
                 return obj is not None
             assert any(found(m) for m in modules), (name, row)
+
+
+def test_the_engine_imports_no_agent_and_names_no_method():
+    """The engine and the tick know the protocol only: no agent class, no method name, no type check."""
+    for name in ("engine.py", "tick.py"):
+        source = (ROOT / "fuzzytorch" / "training" / name).read_text()
+        tree = ast.parse(source)
+        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                    for alias in node.names}
+        assert imported.isdisjoint({"QLFISAgent", "DaiAgent", "QLearningAgent", "ClassicalAgent"}), name
+        # No type check decides anything: isinstance only for tensors, type() only to name one in a message.
+        calls = [node for node in ast.walk(tree) if isinstance(node, ast.Call)]
+        assert all(ast.unparse(c.args[1]) == "Tensor" for c in calls if getattr(c.func, "id", "") == "isinstance")
+        named = {id(node.value) for node in ast.walk(tree)
+                 if isinstance(node, ast.Attribute) and node.attr == "__name__"}
+        assert all(id(c) in named for c in calls if getattr(c.func, "id", "") == "type"), name
+        for method in METHODS:
+            assert f'"{method}"' not in source, (name, method)

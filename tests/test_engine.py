@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import logging
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +15,6 @@ from torch.utils._pytree import tree_flatten
 
 from fuzzytorch import rng
 from fuzzytorch.agents import (
-    METHODS,
     Agent,
     DaiConfig,
     QLearningConfig,
@@ -34,12 +31,9 @@ from fuzzytorch.training import engine as engine_module
 from fuzzytorch.training.config import Config, EvalConfig, GameConfig, TrainConfig
 from fuzzytorch.training.engine import Engine, Packer, padded_lanes
 
-ROOT = Path(__file__).resolve().parents[1]
-
 # 75 steps a game with 16 ticks a chunk: every time-limit end falls inside a chunk.  Near starts and a wide
 # capture radius make untrained pursuers capture too.
 MAX_STEPS, TICKS, CAPTURE_RADIUS, START_EXTENT = 75, 16, 0.5, 2.0
-
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -152,24 +146,6 @@ def assert_same_training(a: Trainer, b: Trainer, atol: float) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- one engine
-def test_the_engine_imports_no_agent_and_names_no_method():
-    """The engine and the tick know the protocol only: no agent class, no method name, no type check."""
-    for name in ("engine.py", "tick.py"):
-        source = (ROOT / "fuzzytorch" / "training" / name).read_text()
-        tree = ast.parse(source)
-        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-                    for alias in node.names}
-        assert imported.isdisjoint({"QLFISAgent", "DaiAgent", "QLearningAgent", "ClassicalAgent"}), name
-        # No type check decides anything: isinstance only for tensors, type() only to name one in a message.
-        calls = [node for node in ast.walk(tree) if isinstance(node, ast.Call)]
-        assert all(ast.unparse(c.args[1]) == "Tensor" for c in calls if getattr(c.func, "id", "") == "isinstance")
-        named = {id(node.value) for node in ast.walk(tree)
-                 if isinstance(node, ast.Attribute) and node.attr == "__name__"}
-        assert all(id(c) in named for c in calls if getattr(c.func, "id", "") == "type"), name
-        for method in METHODS:
-            assert f'"{method}"' not in source, (name, method)
-
-
 def test_eager_ticks_match_a_hand_driven_tick_loop():
     """Trainer.tick (one eager tick, episode ends handled) and the engine's eager chunks play the same ticks."""
     by_chunks = make_trainer(2, episodes=2)
