@@ -135,16 +135,15 @@ def mirror_symmetric(params: State, odd: bool = True, mirrored: tuple[bool, ...]
     grid = k.reshape(*k.shape[:lead], *counts, k.shape[-1])
     flipped = grid.flip([lead + i for i, f in enumerate(mirrored) if f]).reshape(k.shape)
     out["consequents"] = (k - flipped) / 2 if odd else (k + flipped) / 2
-    if all(count == m for count in counts):
-        centers, sigmas = (c - c.flip(-1)) / 2, (s.abs() + s.abs().flip(-1)) / 2
-    else:  # each input's own sets mirrored, the unused places repeating its last set
-        def mirror(t: Tensor, i: int, sign: float) -> Tensor:
-            used = t[..., i, :counts[i]]
-            row = (used + sign * used.flip(-1)) / 2
-            return torch.cat([row, row[..., -1:].expand(*row.shape[:-1], m - counts[i])], dim=-1)
+    # each input's own sets mirrored, the unused places (an input with fewer sets) repeating its last set; with
+    # equal counts the same bits as mirroring the whole rows at once (x + (−1)·y is x − y), and compiled one kernel
+    def mirror(t: Tensor, i: int, sign: float) -> Tensor:
+        used = t[..., i, :counts[i]]
+        row = (used + sign * used.flip(-1)) / 2
+        return row if counts[i] == m else torch.cat([row, row[..., -1:].expand(*row.shape[:-1], m - counts[i])], -1)
 
-        centers = torch.stack([mirror(c, i, -1.0) for i in range(n)], dim=-2)
-        sigmas = torch.stack([mirror(s.abs(), i, 1.0) for i in range(n)], dim=-2)
+    centers = torch.stack([mirror(c, i, -1.0) for i in range(n)], dim=-2)
+    sigmas = torch.stack([mirror(s.abs(), i, 1.0) for i in range(n)], dim=-2)
     if not all(mirrored):  # keep the unmirrored inputs' sets (n is at most a handful: no tensor of flags)
         centers = torch.stack([centers[..., i, :] if f else c[..., i, :] for i, f in enumerate(mirrored)], dim=-2)
         sigmas = torch.stack([sigmas[..., i, :] if f else s[..., i, :] for i, f in enumerate(mirrored)], dim=-2)
