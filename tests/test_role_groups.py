@@ -142,3 +142,11 @@ def test_a_compiled_stacked_batch_is_its_single_runs_and_the_eager_ticks():
     for role in batch.learning:
         for name, value in eager.agents[role].state().items():
             torch.testing.assert_close(batch.agents[role].state()[name], value, rtol=1e-9, atol=1e-9)
+
+
+def test_dai_whose_network_sees_fixed_features_is_never_stacked():
+    agent = Trainer(to_config(compose(["game=case1", "method=dai", "learners=2", "train.compile=false"]))
+                    ).agents["pursuer"]
+    assert agent.stacked([agent, agent]) is None
+    facl = trainer("game.pursuers=2", "learners=2", "train.compile=false").agents["pursuer_0"]
+    assert facl.stacked([facl, facl]) is not None  # the base class's check does stack its own kind

@@ -17,7 +17,6 @@ each method's file keeps only its critic and what its actor's signal adds.
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -290,10 +289,8 @@ class FuzzyActorCritic(Agent):
     def stacked(self, agents: Sequence[Agent]) -> FuzzyActorCritic | None:
         """A shell of this class for the ``len(agents) · L`` lanes of ``agents`` side by side
         (:meth:`~fuzzytorch.agents.base.Agent.stacked`), where every one is of this class with the same settings,
-        inputs and learner count (None otherwise, and for a class whose constructor takes no ``inputs``); its
-        ``stream`` is an int64 tensor of one stream per lane, each its own agent's."""
-        if "inputs" not in inspect.signature(type(self)).parameters:  # (Dai's fixed features): role by role
-            return None
+        inputs and learner count (None otherwise; a subclass whose inputs are not the game's says None itself, as
+        Dai's); its ``stream`` is an int64 tensor of one stream per lane, each its own agent's."""
         same = all(type(a) is type(self) and a.cfg == self.cfg and a.learners == self.learners
                    and a.max_steer == self.max_steer and a.episodes == self.episodes
                    and _same_inputs(a.inputs, self.inputs) and isinstance(a.stream, int) for a in agents)

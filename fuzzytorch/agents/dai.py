@@ -164,6 +164,10 @@ class DaiAgent(QLFISAgent):
         # Dai's network sees its seven fixed features: no distance input, no inputs from an observation space
         super().__init__(cfg, learners, keys, max_steer, episodes, dtype, device, stream)
 
+    def stacked(self, agents):
+        """None: Dai's network sees fixed features, not a game's inputs, so its roles play role by role."""
+        return None
+
     def build_critic(self, keys: Tensor, dtype: torch.dtype, device: torch.device | str) -> QNetwork:
         return QNetwork(len(FEATURES), self.cfg.hidden_units, self.learners, keys,
                         rng.stream_for(self.stream, rng.CRITIC_INIT), self.cfg.init_std, self.cfg.activation, dtype,
